@@ -1,0 +1,81 @@
+"""Episode bookkeeping: the episode budget condition and the attempt recorder."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from harvest_bt import blackboard as bbk
+from harvest_bt.tree.registry import register_leaf
+from harvest_bt.tree.spec import HarvestBehaviour, ParamInfo
+
+from .common import Status
+
+
+@register_leaf()
+class EpisodeBudget(HarvestBehaviour):
+    """SUCCESS while attempts and time remain (Algorithm 1 line 1); FAILURE ends the episode."""
+
+    PARAMS = {
+        "max_attempts": ParamInfo(int, required=False, default_value=30, minimum=1,
+                                  description="attempts per episode"),
+        "max_duration": ParamInfo(float, required=False, default_value=900.0, minimum=0.0,
+                                  description="episode time budget on the run's clock (s)"),
+    }
+    READS = bbk.ports(bbk.ATTEMPT_INDEX)
+    WRITES = bbk.ports(bbk.END_REASON)
+    DRIVERS = ("clock",)
+
+    def setup(self, **kwargs) -> None:
+        super().setup(**kwargs)
+        self.t0 = self.drivers.clock.now()
+
+    def update(self) -> Status:
+        if int(self.read(bbk.ATTEMPT_INDEX, 0)) >= self.params["max_attempts"]:
+            self.write(bbk.END_REASON, f"attempt budget of {self.params['max_attempts']} spent")
+            return Status.FAILURE
+        if self.drivers.clock.now() - self.t0 >= self.params["max_duration"]:
+            self.write(bbk.END_REASON, f"time budget of {self.params['max_duration']} s spent")
+            return Status.FAILURE
+        return Status.SUCCESS
+
+
+@register_leaf()
+class RecordAttempt(HarvestBehaviour):
+    """Append the finished attempt to /episode/attempts: target, φ, selected point, tree outcome and reason,
+    cycle time (from the start of detection to now: after the release for a success), and, where a
+    referee (ground truth) is present, the paper's success and approach success."""
+
+    PARAMS = {
+        "outcome": ParamInfo(str, required=True, choices=("success", "failure"),
+                             description="what the branch holding this leaf means"),
+        "default_reason": ParamInfo(str, required=False, default_value="budget exceeded",
+                                    description="failure reason when no leaf gave one (the attempt budget ran out)"),
+    }
+    READS = bbk.ports(bbk.SOURCE_ID, bbk.PHI, bbk.P_SELECTED, bbk.T_START, bbk.FAILURE_REASON,
+                      bbk.ATTEMPT_INDEX, bbk.N_LOST)
+    WRITES = bbk.ports(bbk.ATTEMPTS, bbk.FAILURE_REASON)
+    DRIVERS = ("clock",)
+
+    def update(self) -> Status:
+        succeeded = self.params["outcome"] == "success"
+        reason = None if succeeded else (self.read(bbk.FAILURE_REASON) or self.params["default_reason"])
+        record = {
+            "attempt": int(self.read(bbk.ATTEMPT_INDEX, 0)),
+            "fruit_id": self.read(bbk.SOURCE_ID),
+            "phi": float(self.read(bbk.PHI, float("nan"))),
+            "P_selected": np.asarray(self.read(bbk.P_SELECTED), float).round(5).tolist(),
+            "outcome": self.params["outcome"],
+            "success": succeeded,
+            "approach": None,
+            "failure_reason": reason,
+            "duration_s": round(float(self.drivers.clock.now() - self.read(bbk.T_START, 0.0)), 4),
+        }
+        referee = getattr(self.drivers, "referee", None)
+        if referee is not None:
+            verdict = referee.judge(self.params["outcome"], reason)
+            record.update(success=verdict["success"], approach=verdict["approach"], failure_reason=verdict["reason"])
+        record["cycle_time_s"] = record["duration_s"] if record["success"] else None
+        self.write(bbk.ATTEMPTS, list(self.read(bbk.ATTEMPTS, [])) + [record])
+        self.write(bbk.FAILURE_REASON, None)
+        self.feedback_message = f"attempt {record['attempt']}: {'success' if record['success'] else reason}"
+        return Status.SUCCESS

@@ -1,0 +1,67 @@
+"""Perception leaves: Detect (eq. 4) and BuildCandidates (eq. 4–7)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from harvest_bt import blackboard as bbk
+from harvest_bt.method.candidates import build_candidates
+from harvest_bt.tree.registry import register_leaf
+from harvest_bt.tree.spec import HarvestBehaviour, ParamInfo
+
+from .common import Status, fail
+
+
+@register_leaf()
+class Detect(HarvestBehaviour):
+    """Capture an RGB-D frame, stamp it with the camera pose T_C^B (eq. 6) and run the detector (eq. 4).
+
+    FAILURE when the camera loses the frame or the detector returns something unusable.
+    """
+
+    WRITES = bbk.ports(bbk.FRAME, bbk.DETECTIONS, bbk.FAILURE_REASON)
+    DRIVERS = ("camera", "detector", "motion")
+
+    def update(self) -> Status:
+        frame = self.drivers.camera.capture()
+        if frame is None:
+            return fail(self, "lost frame: the camera returned no image")
+        frame.T_BC = np.asarray(self.drivers.motion.camera_pose(), float)
+        detections = self.drivers.detector.detect(frame)
+        self.write(bbk.FRAME, frame)
+        self.write(bbk.DETECTIONS, list(detections))
+        self.feedback_message = f"{len(detections)} detections"
+        return Status.SUCCESS
+
+
+@register_leaf()
+class BuildCandidates(HarvestBehaviour):
+    """Form the candidate set: confidence floor, depth check and EDT search (eq. 5), back-projection
+    to the base frame (eq. 6) and the occlusion index (eq. 7). Succeeds with an empty set too."""
+
+    PARAMS = {
+        "c_min": ParamInfo(float, required=False, default_value=0.5, minimum=0.0, maximum=1.0,
+                           description="detection confidence floor c_min"),
+        "tau_z": ParamInfo(float, required=False, default_value=0.015, minimum=0.0,
+                           description="depth consistency threshold τ_z of eq. (5) (m)"),
+        "window": ParamInfo(int, required=False, default_value=21, minimum=1,
+                            description="side of the search window W of eq. (5) (px)"),
+        "lambda_d": ParamInfo(float, required=False, default_value=1.0, minimum=0.0,
+                              description="EDT weight λ_d of eq. (5) (per px)"),
+        "lambda_z": ParamInfo(float, required=False, default_value=200.0, minimum=0.0,
+                              description="depth weight λ_z of eq. (5) (per m)"),
+        "delta": ParamInfo(float, required=False, default_value=0.01, minimum=0.0,
+                           description="occluder depth margin δ of eq. (7) (m)"),
+        "r": ParamInfo(int, required=False, default_value=3, minimum=0,
+                       description="boundary dilation r of eq. (7) (px)"),
+    }
+    READS = bbk.ports(bbk.FRAME, bbk.DETECTIONS)
+    WRITES = bbk.ports(bbk.CANDIDATES)
+
+    def update(self) -> Status:
+        frame = self.read(bbk.FRAME)
+        detections = self.read(bbk.DETECTIONS, [])
+        candidates = build_candidates(frame, detections, frame.T_BC, **self.params)
+        self.write(bbk.CANDIDATES, candidates)
+        self.feedback_message = f"{len(candidates)} of {len(detections)} detections kept"
+        return Status.SUCCESS

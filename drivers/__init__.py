@@ -1,0 +1,1 @@
+"""Driver interfaces and backends (installed as ``harvest_bt.drivers``)."""

@@ -1,0 +1,131 @@
+"""Driver interfaces (DESIGN §6): what leaves may ask of the hardware or the simulator.
+
+Leaves depend on these protocols only; concrete backends (mock now; MuJoCo, RealSense, Mask R-CNN
+and LeRobot later) are chosen by a driver profile and injected at ``tree.setup(drivers=...)``.
+All poses are 4×4 homogeneous transforms in the base frame B, SI units (DESIGN §3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from harvest_bt.types import Detection, RGBDFrame
+
+
+class Clock(Protocol):
+    """The time base of a run: simulated seconds in the sim and mocks, wall time on a robot."""
+
+    def now(self) -> float: ...
+
+
+@runtime_checkable
+class Camera(Protocol):
+    """An RGB-D camera; ``capture`` returns None when a frame is lost."""
+
+    def capture(self) -> RGBDFrame | None: ...
+
+    def stop(self) -> None: ...
+
+
+@runtime_checkable
+class Arm(Protocol):
+    """Joint-level arm: state and streamed joint-position commands (the real-arm adapter interface)."""
+
+    def joint_positions(self) -> np.ndarray: ...
+
+    def command_joint_positions(self, q: np.ndarray) -> None: ...
+
+    def stop(self) -> None: ...
+
+
+@runtime_checkable
+class Gripper(Protocol):
+    """A parallel gripper; opening 0 = closed … 1 = open."""
+
+    def set_opening(self, g: float) -> None: ...
+
+    def opening(self) -> float: ...
+
+    def is_holding(self) -> bool: ...
+
+    def stop(self) -> None: ...
+
+
+@runtime_checkable
+class Detector(Protocol):
+    """Instance segmentation with a harvest-point keypoint: eq. (4)'s {(M_i, u_i, c_i)}."""
+
+    def detect(self, frame: RGBDFrame) -> list[Detection]: ...
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """A chunking policy: (RGB, x_t (7), e_t (8)) → H×7 actions (DESIGN §3)."""
+
+    name: str
+
+    def reset(self) -> None: ...
+
+    def predict(self, rgb: np.ndarray, x_t: np.ndarray, e_t: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class MotionStatus:
+    """Outcome of one motion step: ``state`` is "running", "done" or "failed" (with a reason)."""
+
+    state: str
+    reason: str = ""
+
+    @property
+    def failed(self) -> bool:
+        return self.state == "failed"
+
+    @property
+    def done(self) -> bool:
+        return self.state == "done"
+
+
+RUNNING = MotionStatus("running")
+DONE = MotionStatus("done")
+
+
+@runtime_checkable
+class Motion(Protocol):
+    """End-effector motion: ACT actions and point-to-point moves through IK (+ smoothing) to the arm.
+
+    ``execute_action`` applies one action of a chunk over one control period (1/f s): target pose =
+    current pose ⊕ action (DESIGN §3), gripper set to the action's opening. ``start_move``/``step``
+    run a move to a pose over several control periods. ``stop`` brings the arm to rest.
+    """
+
+    control_rate: float
+
+    def ee_pose(self) -> np.ndarray: ...
+
+    def camera_pose(self) -> np.ndarray: ...
+
+    def named_pose(self, name: str) -> np.ndarray: ...
+
+    def execute_action(self, action: np.ndarray) -> MotionStatus: ...
+
+    def start_move(self, goal: np.ndarray) -> MotionStatus: ...
+
+    def step(self) -> MotionStatus: ...
+
+    def stop(self) -> None: ...
+
+
+@runtime_checkable
+class Referee(Protocol):
+    """Ground-truth scoring of attempts (sim and mocks only; absent on a real robot).
+
+    ``begin_attempt`` is told the scheduled fruit's ground-truth id; ``judge`` returns
+    ``{"success": bool, "approach": bool, "reason": str | None}`` by the paper's definitions.
+    """
+
+    def begin_attempt(self, source_id: int | None) -> None: ...
+
+    def judge(self, tree_outcome: str, tree_reason: str | None) -> dict: ...

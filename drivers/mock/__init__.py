@@ -1,0 +1,1 @@
+"""Mock drivers for tests and the ``mock`` profile."""

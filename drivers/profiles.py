@@ -1,0 +1,84 @@
+"""Driver profiles: YAML files that pick the backends of a run (DESIGN §6).
+
+A profile is ``trees/profiles/<name>.yaml`` (or any path)::
+
+    description: what it runs on
+    backend: package.module:function   # called as function(config, seed) -> Drivers
+    params: {k: 10}                    # tree parameter overrides for runs with this profile
+    config: {...}                      # handed to the backend as is
+
+The backend is imported only when the profile is used, so the core never imports a concrete driver.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+from importlib.resources import files
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from harvest_bt.runtime import Drivers
+
+KEYS = {"description", "backend", "params", "config"}
+
+
+class ProfileError(ValueError):
+    """A profile that cannot be used; the message is one line naming the file and the value."""
+
+
+@dataclass
+class Profile:
+    name: str
+    path: Path
+    backend: str
+    description: str = ""
+    params: dict[str, Any] = field(default_factory=dict)
+    config: dict[str, Any] = field(default_factory=dict)
+
+    def build(self, seed: int | None = None) -> Drivers:
+        """Import the backend and build the drivers."""
+        module_name, _, func_name = self.backend.partition(":")
+        try:
+            func = getattr(importlib.import_module(module_name), func_name)
+        except (ImportError, AttributeError) as exc:
+            raise ProfileError(f"{self.path}: backend '{self.backend}' cannot be loaded: {exc}") from exc
+        return func(self.config, seed)
+
+
+def profiles_dir() -> Path:
+    return Path(str(files("harvest_bt.trees"))) / "profiles"
+
+
+def available_profiles() -> list[str]:
+    return sorted(p.stem for p in profiles_dir().glob("*.yaml"))
+
+
+def load_profile(name_or_path: str) -> Profile:
+    """Load a shipped profile by name, or a profile file by path."""
+    path = Path(name_or_path)
+    if not (path.suffix in (".yaml", ".yml") and path.exists()):
+        path = profiles_dir() / f"{name_or_path}.yaml"
+        if not path.exists():
+            raise ProfileError(f"unknown profile '{name_or_path}' (available: {', '.join(available_profiles())})")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f":{mark.line + 1}:{mark.column + 1}" if mark else ""
+        raise ProfileError(f"{path}{where}: invalid YAML: {getattr(exc, 'problem', exc)}") from exc
+    if not isinstance(data, dict):
+        raise ProfileError(f"{path}: a profile must be a mapping with 'backend'")
+    unknown = set(data) - KEYS
+    if unknown:
+        raise ProfileError(f"{path}: unknown key(s) {sorted(unknown)} (allowed: {sorted(KEYS)})")
+    backend = data.get("backend")
+    if not isinstance(backend, str) or ":" not in backend:
+        raise ProfileError(f"{path}: 'backend' must be 'module:function', got {backend!r}")
+    for key in ("params", "config"):
+        if not isinstance(data.get(key) or {}, dict):
+            raise ProfileError(f"{path}: '{key}' must be a mapping, got {data[key]!r}")
+    return Profile(name=path.stem, path=path, backend=backend, description=str(data.get("description", "")),
+                   params=dict(data.get("params") or {}), config=dict(data.get("config") or {}))

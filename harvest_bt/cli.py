@@ -1,0 +1,220 @@
+"""The `harvest-bt` command line: list, validate, show, run and export named trees.
+
+Bad input ends with one line per problem on stderr and exit code 2, never a traceback; a fault
+while a tree runs ends with the arm stopped, the dumps written and exit code 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+EXIT_FAULT, EXIT_USAGE = 1, 2
+
+
+class UsageError(Exception):
+    """A one-line complaint about the command's input."""
+
+
+def _library(extra: list[str] | None):
+    from harvest_bt.tree.loader import TreeLibrary, default_tree_paths
+
+    return TreeLibrary.load(default_tree_paths() + [Path(p) for p in (extra or [])])
+
+
+def _parse_sets(items: list[str]) -> dict[str, Any]:
+    """``--set name=value`` pairs; values are parsed as YAML scalars (5, 0.3, true, text)."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise UsageError(f"--set expects name=value, got '{item}'")
+        out[name] = yaml.safe_load(value)
+    return out
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    from harvest_bt.tree.registry import NodeKind, default_registry
+
+    library = _library(args.trees)
+    print("Trees:")
+    for name in library.names():
+        print(f"  {name:28s} {library.file_of(name)}")
+        if library.description(name):
+            print(f"  {'':28s} {library.description(name)}")
+    registry = default_registry()
+    for kind, title in ((NodeKind.COMPOSITE, "Composites"), (NodeKind.DECORATOR, "Decorators"), (NodeKind.LEAF, "Leaves")):
+        print(f"\n{title}:")
+        for spec in (s for s in registry.specs() if s.kind == kind):
+            print(f"  {spec.name:20s} {spec.doc}")
+            for pname, info in spec.params_spec.items():
+                print(f"  {'':20s}   {pname}: {_describe_param(info)}")
+    return 0
+
+
+def _describe_param(info: Any) -> str:
+    typ = getattr(info.data_type, "__name__", str(info.data_type))
+    parts = [typ]
+    if info.required and info.default_value is None:
+        parts.append("required")
+    else:
+        parts.append(f"default {info.default_value!r}")
+    if info.minimum is not None or info.maximum is not None:
+        lo = "-inf" if info.minimum is None else info.minimum
+        hi = "inf" if info.maximum is None else info.maximum
+        parts.append(f"range [{lo}, {hi}]")
+    if info.choices:
+        parts.append("one of " + "|".join(map(str, info.choices)))
+    return ", ".join(parts) + (f" — {info.description}" if info.description else "")
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    library = _library(args.files)
+    names = library.names()
+    for name in names:
+        library.build(name)
+    print(f"ok: {len(names)} trees valid ({', '.join(names)})")
+    return 0
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    from harvest_bt.viz.dot import render, to_dot
+    from harvest_bt.viz.text import ascii_tree
+
+    root = _library(args.trees).build(args.name, overrides=_parse_sets(args.set))
+    if args.format == "ascii":
+        text = ascii_tree(root)
+        return _emit(text.encode(), args.out, binary=False)
+    dot = to_dot(root, title=args.name)
+    data = dot.encode() if args.format == "dot" else render(dot, args.format)
+    return _emit(data, args.out, binary=args.format == "png")
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from harvest_bt.viz.btcpp import to_btcpp_xml
+
+    root = _library(args.trees).build(args.name, overrides=_parse_sets(args.set))
+    return _emit(to_btcpp_xml(root, args.name).encode(), args.out, binary=False)
+
+
+def _emit(data: bytes, out: str | None, binary: bool) -> int:
+    if out:
+        Path(out).write_bytes(data)
+        print(f"wrote {out}", file=sys.stderr)
+    elif binary:
+        raise UsageError("binary formats need --out FILE")
+    else:
+        sys.stdout.write(data.decode())
+        if not data.endswith(b"\n"):
+            sys.stdout.write("\n")
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from harvest_bt.drivers.profiles import ProfileError, load_profile
+    from harvest_bt.metrics import format_summary
+    from harvest_bt.run import run_tree
+
+    try:
+        profile = load_profile(args.profile)
+    except ProfileError as err:
+        raise UsageError(str(err)) from err
+    library = _library(args.trees)
+    overrides = dict(profile.params, **_parse_sets(args.set))
+    library.build(args.name, overrides=overrides)  # validate the overrides before any driver starts
+    drivers = profile.build(seed=args.seed)
+    out_dir = Path(args.out or f"runs/{args.name}")
+    policy = drivers.policy
+    print(f"tree '{args.name}' on profile '{profile.name}'; policy: {getattr(policy, 'name', type(policy).__name__)}"
+          f" ({type(policy).__name__}); output: {out_dir}")
+
+    def on_attempt(a: dict) -> None:
+        outcome = "success" if a["success"] else f"failure ({a['failure_reason']})"
+        ct = f", cycle {a['cycle_time_s']:.1f} s" if a.get("cycle_time_s") is not None else ""
+        print(f"  attempt {a['attempt']:2d}: fruit {a['fruit_id']}, φ={a['phi']:.2f}: {outcome}{ct}", flush=True)
+
+    report = run_tree(library, args.name, drivers, out_dir=out_dir, overrides=overrides,
+                      max_ticks=args.max_ticks, on_attempt=on_attempt)
+    print(f"episode ended: {report.end_reason}")
+    print(format_summary(report.summary))
+    rtf = report.sim_time_s / report.wall_time_s if report.wall_time_s > 0 else float("inf")
+    print(f"{report.result.ticks} ticks, {report.sim_time_s:.1f} s run clock in {report.wall_time_s:.1f} s wall "
+          f"(real-time factor {rtf:.1f}x)")
+    print("wrote " + ", ".join(str(p) for p in report.files.values()))
+    if report.error is not None:
+        print(f"harvest-bt: fault: {report.error}; tree halted, drivers stopped", file=sys.stderr)
+        return EXIT_FAULT
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if not getattr(args, "verbose", False) else logging.INFO,
+                        format="%(levelname)s %(name)s: %(message)s")
+    from harvest_bt.tree.errors import TreeLoadError
+
+    try:
+        return args.func(args)
+    except TreeLoadError as err:
+        for e in err.errors:
+            print(e, file=sys.stderr)
+        print(f"harvest-bt: {len(err.errors)} error(s)", file=sys.stderr)
+        return EXIT_USAGE
+    except UsageError as err:
+        print(f"harvest-bt: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except BrokenPipeError:
+        return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="harvest-bt", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    def with_trees(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+        p.add_argument("--trees", action="append", metavar="PATH",
+                       help="extra tree file or directory (repeatable; also $HARVEST_BT_TREE_PATH)")
+        return p
+
+    p = with_trees(sub.add_parser("list", help="trees with their files; node types with their parameters"))
+    p.set_defaults(func=cmd_list)
+
+    p = sub.add_parser("validate", help="load and check tree files (default: the shipped trees)")
+    p.add_argument("files", nargs="*", help="tree files or directories, checked with the shipped trees")
+    p.set_defaults(func=cmd_validate)
+
+    p = with_trees(sub.add_parser("show", help="draw a tree"))
+    p.add_argument("name")
+    p.add_argument("--format", choices=("ascii", "dot", "svg", "png"), default="ascii")
+    p.add_argument("--out", help="write to FILE instead of stdout")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a tree parameter")
+    p.set_defaults(func=cmd_show)
+
+    p = with_trees(sub.add_parser("export", help="export a tree for other tools"))
+    p.add_argument("name")
+    p.add_argument("--format", choices=("btcpp",), default="btcpp", help="BehaviorTree.CPP v4 XML (Groot2)")
+    p.add_argument("--out", help="write to FILE instead of stdout")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a tree parameter")
+    p.set_defaults(func=cmd_export)
+
+    p = with_trees(sub.add_parser("run", help="run a named tree on a driver profile"))
+    p.add_argument("name")
+    p.add_argument("--profile", default="mock", help="driver profile name or file (default: mock)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the scene (same seed, same run)")
+    p.add_argument("--out", default=None, help="output directory (default: runs/NAME)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a tree parameter")
+    p.add_argument("--max-ticks", type=int, default=200_000)
+    p.add_argument("-v", "--verbose", action="store_true")
+    p.set_defaults(func=cmd_run)
+    return parser
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,52 @@
+"""Task-level scheduling, eq. (8) (eq:score, paper §III-C): J(i) = w_o(1 − φ_i) − w_d·d̂_i and the
+selection i* = argmax J, recomputed from scratch after every pick.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from harvest_bt.types import Candidate
+
+
+def pregrasp_position(P: np.ndarray, standoff: float = 0.10) -> np.ndarray:
+    """The pre-grasp position of eq. (8)'s d̂: P moved back by ``standoff`` m toward the base z-axis.
+
+    The paper does not define the pre-grasp pose; our convention is a horizontal, radial approach from
+    the base: dir = (P_x, P_y, 0)/‖(P_x, P_y)‖ and pre-grasp = P − standoff·dir, with dir = (1, 0, 0)
+    when P lies on the base z-axis.
+    """
+    P = np.asarray(P, dtype=float)
+    rho = float(np.hypot(P[0], P[1]))
+    direction = np.array([P[0] / rho, P[1] / rho, 0.0]) if rho >= 1e-9 else np.array([1.0, 0.0, 0.0])
+    return P - standoff * direction
+
+
+def normalised_travel(
+    p_ee: np.ndarray, P: np.ndarray, standoff: float = 0.10, workspace_diameter: float = 1.6
+) -> float:
+    """d̂_i of eq. (8): straight-line ‖pre-grasp(P_i) − p_ee‖ divided by the workspace diameter."""
+    gap = pregrasp_position(P, standoff) - np.asarray(p_ee, dtype=float)
+    return float(np.linalg.norm(gap)) / workspace_diameter
+
+
+def priority(phi: float, d_hat: float, w_o: float = 1.0, w_d: float = 0.5) -> float:
+    """Eq. (8): J = w_o (1 − φ) − w_d d̂ (least occluded first, then nearest)."""
+    return w_o * (1.0 - phi) - w_d * d_hat
+
+
+def rank_candidates(
+    candidates: list[Candidate],
+    p_ee: np.ndarray,
+    w_o: float = 1.0,
+    w_d: float = 0.5,
+    standoff: float = 0.10,
+    workspace_diameter: float = 1.6,
+) -> list[Candidate]:
+    """Eq. (8) over the candidate set: fill each candidate's ``priority`` with J(i) (in place) and return
+    them sorted by descending J; the first is i*. The sort is stable, so ties keep the input order.
+    """
+    for c in candidates:
+        d_hat = normalised_travel(p_ee, c.P_B, standoff, workspace_diameter)
+        c.priority = priority(c.phi, d_hat, w_o, w_d)
+    return sorted(candidates, key=lambda c: -c.priority)

@@ -1,0 +1,118 @@
+"""One run of a named tree on a driver profile, with its dumps (the `harvest-bt run` command).
+
+Writes into the output directory: ``ticks.jsonl`` (per tick: every node's status, blackboard writes
+and their writers), ``tree.svg``, ``attempts.json``, ``summary.json`` and a self-contained
+``replay.html``. The files are written even when the run ends in a fault, so nothing is lost.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import py_trees
+
+from harvest_bt import blackboard as bbk
+from harvest_bt.metrics import summarise
+from harvest_bt.runtime import Drivers, NodeExecutionError, RunResult, TreeRunner
+from harvest_bt.tree.loader import TreeLibrary
+from harvest_bt.viz.dot import GraphvizMissing, render, to_dot
+from harvest_bt.viz.recorder import TickRecorder, tree_structure
+from harvest_bt.viz.replay import write_replay_html
+
+log = logging.getLogger("harvest_bt")
+
+
+@dataclass
+class RunReport:
+    """What a run produced."""
+
+    tree: str
+    result: RunResult
+    attempts: list[dict[str, Any]]
+    summary: dict[str, Any]
+    end_reason: str | None
+    sim_time_s: float
+    wall_time_s: float
+    files: dict[str, Path] = field(default_factory=dict)
+
+    @property
+    def error(self) -> NodeExecutionError | None:
+        return self.result.error
+
+
+def fresh_blackboard() -> None:
+    """Clear py_trees' process-wide blackboard so one run never sees another's keys."""
+    py_trees.blackboard.Blackboard.clear()
+    py_trees.blackboard.Blackboard.disable_activity_stream()
+
+
+def run_tree(library: TreeLibrary, name: str, drivers: Drivers, out_dir: Path | None = None,
+             overrides: dict[str, Any] | None = None, max_ticks: int = 200_000,
+             on_attempt: Callable[[dict[str, Any]], None] | None = None) -> RunReport:
+    """Build ``name`` with ``overrides``, tick it on ``drivers`` to the end, and write the dumps."""
+    fresh_blackboard()
+    root = library.build(name, overrides=overrides)
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    recorder = TickRecorder(root, out_dir / "ticks.jsonl" if out_dir else None)
+    reader = py_trees.blackboard.Client(name="harvest-bt-run")
+    reader.register_key(key=bbk.ATTEMPTS, access=py_trees.common.Access.READ)
+    reader.register_key(key=bbk.END_REASON, access=py_trees.common.Access.READ)
+    seen = 0
+
+    def attempts() -> list[dict[str, Any]]:
+        return list(reader.get(bbk.ATTEMPTS)) if reader.exists(bbk.ATTEMPTS) else []
+
+    def on_tick(tick: int, tree_root: py_trees.behaviour.Behaviour) -> None:
+        nonlocal seen
+        recorder.record(tick, float(drivers.clock.now()))
+        if on_attempt is not None:
+            done = attempts()
+            for record in done[seen:]:
+                on_attempt(record)
+            seen = len(done)
+
+    t0_wall, t0_sim = time.perf_counter(), float(drivers.clock.now())
+    try:
+        result = TreeRunner(root, drivers, name, on_tick=on_tick).run(max_ticks=max_ticks)
+    finally:
+        recorder.close()
+    wall = time.perf_counter() - t0_wall
+    done = attempts()
+    end_reason = reader.get(bbk.END_REASON) if reader.exists(bbk.END_REASON) else None
+    if result.error is not None:
+        end_reason = f"fault: {result.error}"
+    elif result.stopped_by_limit:
+        end_reason = f"tick limit of {max_ticks} reached"
+    report = RunReport(tree=name, result=result, attempts=done, summary=summarise(done), end_reason=end_reason,
+                       sim_time_s=float(drivers.clock.now()) - t0_sim, wall_time_s=wall)
+    if out_dir is not None:
+        report.files = _write_outputs(out_dir, root, recorder, report, drivers)
+    return report
+
+
+def _write_outputs(out_dir: Path, root: py_trees.behaviour.Behaviour, recorder: TickRecorder,
+                   report: RunReport, drivers: Drivers) -> dict[str, Path]:
+    files = {"ticks": out_dir / "ticks.jsonl", "attempts": out_dir / "attempts.json",
+             "summary": out_dir / "summary.json", "replay": out_dir / "replay.html"}
+    files["attempts"].write_text(json.dumps(report.attempts, indent=1))
+    summary = dict(report.summary, tree=report.tree, status=report.result.status.name, ticks=report.result.ticks,
+                   end_reason=report.end_reason, sim_time_s=round(report.sim_time_s, 3),
+                   wall_time_s=round(report.wall_time_s, 3), drivers=drivers.describe())
+    files["summary"].write_text(json.dumps(summary, indent=1))
+    svg = None
+    try:
+        svg = render(to_dot(root, title=report.tree), "svg").decode()
+        files["tree_svg"] = out_dir / "tree.svg"
+        files["tree_svg"].write_text(svg)
+    except GraphvizMissing as exc:
+        log.warning("%s; tree.svg not written, replay.html shows the tree as a list", exc)
+    write_replay_html(files["replay"], tree_structure(root), recorder.records, title=f"harvest-bt: {report.tree}",
+                      svg=svg)
+    return files

@@ -1,0 +1,4 @@
+# The first definition of `harvest`; b.yaml defines it again.
+trees:
+  harvest:
+    root: Detect

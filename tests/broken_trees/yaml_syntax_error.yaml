@@ -1,0 +1,5 @@
+# expect: 5:62: invalid YAML: expected ',' or ']', but got '}' (while parsing a flow sequence at 5:42)
+trees:
+  harvest:
+    root:
+      Sequence: {memory: true, children: [Detect, TrackTarget}
