@@ -125,7 +125,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     except ProfileError as err:
         raise UsageError(str(err)) from err
     library = _library(args.trees)
-    overrides = dict(profile.params, **_parse_sets(args.set))
+    # a profile's parameters apply where the tree has them; --set names must exist in the tree
+    scope = library.params_of(args.name)
+    overrides = {k: v for k, v in profile.params.items() if k in scope}
+    overrides.update(_parse_sets(args.set))
     library.build(args.name, overrides=overrides)  # validate the overrides before any driver starts
     drivers = profile.build(seed=args.seed)
     out_dir = Path(args.out or f"runs/{args.name}")
@@ -159,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING if not getattr(args, "verbose", False) else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")
     from harvest_bt.tree.errors import TreeLoadError
+    from harvest_bt.viz.dot import GraphvizMissing
 
     try:
         return args.func(args)
@@ -168,6 +172,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"harvest-bt: {len(err.errors)} error(s)", file=sys.stderr)
         return EXIT_USAGE
     except UsageError as err:
+        print(f"harvest-bt: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except GraphvizMissing as err:
         print(f"harvest-bt: error: {err}", file=sys.stderr)
         return EXIT_USAGE
     except BrokenPipeError:

@@ -124,7 +124,8 @@ def test_all_errors_of_all_files_are_reported_in_one_pass(registry: Registry, tm
         f"{one}:7:34: harvest/Sequence/TrackTarget: parameter 'T_max' = -1 is below the minimum 0",
         f"{one}:7:45: harvest/Sequence/TrackTarget: parameter 'alpha' = 2.0 is above the maximum 1.0",
         f"{one}:8:29: harvest/Sequence/elsewhere: unknown tree 'elsewhere'",
-        f"{three}:2:1: invalid YAML: expected the node content, but found '<stream end>' (while parsing a flow node at 2:1)",
+        f"{three}:2:1: invalid YAML: expected the node content, but found '<stream end>'"
+        " (while parsing a flow node at 2:1)",
         f"{two}:3:38: other/Inverter: Inverter takes no parameters, got 'extra'",
     ]
 

@@ -167,7 +167,8 @@ class PlaceholderDecorator(PortsMixin, D.Decorator, register=False):
 
 
 NODE_REGISTRY = {
-    **{tag: PlaceholderLeaf for tag in ("Detect", "TrackTarget", "Schedule", "AlwaysSuccess", "AlwaysFailure", "Running")},
+    **{tag: PlaceholderLeaf for tag in ("Detect", "TrackTarget", "Schedule", "AlwaysSuccess", "AlwaysFailure",
+                                        "Running")},
     **{tag: PlaceholderComposite for tag in ("SequenceWithMemory", "ReactiveSequence", "ReactiveFallback",
                                              "RoundRobin", "RecoveryNode")},
     **{tag: PlaceholderDecorator for tag in ("RetryUntilSuccessful", "Timeout", "Repeat", "ForceSuccess",
@@ -283,3 +284,28 @@ def test_py_trees_parser_reads_the_export_back(tmp_path: Path) -> None:
     assert kinds["Watch"] is C.Parallel and kinds["Not"] is D.Inverter and kinds["Wait"] is D.FailureIsRunning
     detect = next(n for n in parsed.iterate() if n.name.endswith("Attempt.Detect"))
     assert detect.attributes == {"c_min": "0.7"}
+
+
+def test_tags_and_ports_follow_the_loader_registry(monkeypatch: pytest.MonkeyPatch) -> None:
+    builtins = pytest.importorskip("harvest_bt.tree.builtins")
+    registry = Registry()
+    builtins.register_builtins(registry)
+    monkeypatch.setattr(btcpp_module, "REGISTRY", registry)
+
+    def build(type_name: str, name: str, params: dict[str, Any], children: list[Behaviour]) -> Behaviour:
+        node = registry.get(type_name).build(name, params, children)
+        node.hbt = NodeMeta(type_name, f"t/{name}", params)
+        return node
+
+    leaf_a, leaf_b = py_trees.behaviours.Success("a"), py_trees.behaviours.Running("b")
+    recovery = build("Recovery", "Recover", {"number_of_retries": 2}, [leaf_a, leaf_b])
+    timeout = build("Timeout", "Budget", {"duration": 2.5}, [recovery])
+    fallback = build("Selector", "Choose", {"memory": True}, [timeout])
+    root = build("Sequence", "Root", {"memory": False}, [fallback])
+    doc = ET.fromstring(to_btcpp_xml(root, "t"))
+    top = doc.find("BehaviorTree")[0]
+    assert top.tag == "ReactiveSequence" and top[0].tag == "Fallback"
+    assert top[0][0].tag == "Timeout" and top[0][0].attrib == {"name": "Budget", "msec": "2500"}
+    assert top[0][0][0].attrib == {"name": "Recover", "number_of_retries": "2"}
+    model = doc.find("TreeNodesModel")
+    assert [p.attrib["name"] for p in model.find("Control[@ID='RecoveryNode']")] == ["number_of_retries"]

@@ -152,14 +152,16 @@ def _decorators() -> list[NodeSpec]:
     d = py_trees.decorators
     specs = [
         NodeSpec("Retry", build=lambda n, p, c: d.Retry(n, c[0], num_failures=p["num_failures"]),
-                 btcpp_tag="RetryUntilSuccessful", doc="re-run the child until it succeeds, up to num_failures failures",
+                 btcpp_tag="RetryUntilSuccessful",
+                 doc="re-run the child until it succeeds, up to num_failures failures",
                  params_spec={"num_failures": ParamInfo(int, minimum=1, description="failures allowed")}, **decorator),
         NodeSpec("Timeout", build=lambda n, p, c: Timeout(n, c[0], duration=p["duration"]), btcpp_tag="Timeout",
                  validate=_check_timeout, doc="fail the child once it has run longer than duration (driver clock)",
                  params_spec={"duration": ParamInfo(float, description="budget in seconds")}, **decorator),
         NodeSpec("Repeat", build=lambda n, p, c: d.Repeat(n, c[0], num_success=p["num_success"]), btcpp_tag="Repeat",
                  validate=_check_repeat, doc="re-run the child until num_success successes; failure fails",
-                 params_spec={"num_success": ParamInfo(int, minimum=-1, description="successes to reach (-1: forever)")},
+                 params_spec={"num_success": ParamInfo(int, minimum=-1,
+                                                       description="successes to reach (-1: forever)")},
                  **decorator),
         NodeSpec("EternalGuard", build=_build_guard, validate=_check_guard,
                  doc="run the child while a blackboard comparison holds, FAILURE otherwise", params_spec={

@@ -32,7 +32,7 @@ params scope of the file defining the tree being built.
 from __future__ import annotations
 
 import copy
-import importlib.resources
+import importlib.util
 import os
 import re
 import types
@@ -62,11 +62,15 @@ _RESERVED = ("name", "child", "children")
 
 
 def shipped_trees_dir() -> Path | None:
-    """The directory of the trees shipped with the package, or None if it is not installed."""
-    try:
-        return Path(str(importlib.resources.files("harvest_bt.trees")))
-    except ModuleNotFoundError:
+    """The directory of the ``harvest_bt.trees`` package (the shipped trees), None if not installed.
+
+    Read from the package's import spec rather than ``importlib.resources.files``, which gives no
+    file-system path when the package is installed as a namespace package (no ``__init__.py``).
+    """
+    spec = importlib.util.find_spec("harvest_bt.trees")
+    if spec is None or not spec.submodule_search_locations:
         return None
+    return Path(next(iter(spec.submodule_search_locations)))
 
 
 def default_tree_paths() -> list[Path]:
@@ -303,6 +307,8 @@ def _type_label(data_type: Any) -> str:
     if data_type is type(None):
         return "null"
     origin, args = typing.get_origin(data_type) or data_type, typing.get_args(data_type)
+    if origin is tuple and args and args[-1] is not Ellipsis:
+        return f"list of {len(args)} ({', '.join(_type_label(t) for t in args)})"
     if origin in (list, tuple):
         return f"list of {_type_label(args[0])}" if args else "list"
     if origin is dict:
@@ -340,9 +346,15 @@ def _coerce(value: Any, data_type: Any, strict: bool = False) -> tuple[bool, Any
     if origin in (list, tuple):
         if not isinstance(value, (list, tuple)) or (strict and not isinstance(value, origin)):
             return False, value
+        if origin is tuple and args and args[-1] is not Ellipsis:   # tuple[int, str]: fixed length
+            if len(value) != len(args):
+                return False, value
+            item_types = list(args)
+        else:                                                        # list[X], tuple[X, ...], list
+            item_types = [args[0] if args else Any] * len(value)
         items = []
-        for item in value:
-            ok, converted = _coerce(item, args[0], strict) if args else (True, item)
+        for item, item_type in zip(value, item_types):
+            ok, converted = _coerce(item, item_type, strict)
             if not ok:
                 return False, value
             items.append(converted)
@@ -467,7 +479,8 @@ class _Planner:
                 got += f" (are the settings indented under {first!r}?)"
         else:
             got = _describe(to_plain(raw))
-        self._error(mark, parent_path, f"a node must be a type name or a single-key mapping {{Type: settings}}, got {got}")
+        self._error(mark, parent_path,
+                    f"a node must be a type name or a single-key mapping {{Type: settings}}, got {got}")
         return None
 
     def _name(self, header: _Header, scope: _Scope) -> str:
@@ -614,7 +627,8 @@ class _Planner:
         settings = header.settings
         for key in ("child", "children"):
             if key in settings:
-                self._error(settings.key_marks[key], path, "Subtree takes no children (its child is the referenced tree)")
+                self._error(settings.key_marks[key], path,
+                            "Subtree takes no children (its child is the referenced tree)")
         params = self._params(header, SUBTREE_PARAMS, path, scope)
         name = params.get("tree")
         if name is None:
@@ -627,9 +641,11 @@ class _Planner:
             return None
         overrides = params.get("params") or {}
         given = settings.get("params")
-        self._check_overrides(
-            overrides, target,
-            lambda key: given.key_marks[key] if isinstance(given, LocatedDict) else settings.value_marks["params"], path)
+
+        def mark_of(key: Any) -> Mark:
+            return given.key_marks[key] if isinstance(given, LocatedDict) else settings.value_marks["params"]
+
+        self._check_overrides(overrides, target, mark_of, path)
         if len(self.errors) > before:
             return None
         inner = _Scope((*scope.frames, _Frame(target, (header.mark, path))), (overrides, *scope.overrides))

@@ -4,7 +4,7 @@ The document has one ``<BehaviorTree>`` for the main tree and one per distinct s
 a subtree node (``hbt.subtree``) becomes ``<SubTree ID=... name=.../>`` and its child the root of
 that ``<BehaviorTree>``. Expansions with the same exported body share an ID (the subtree's name);
 one that differs (other parameters) gets ``name_2``, ``name_3``, ... ``<TreeNodesModel>`` declares
-every leaf type, with its declared parameters as input ports, and every non-standard control node.
+every leaf type and every non-standard control node, with their parameters as input ports.
 
 Tags come from the registry (``NodeSpec.btcpp_tag_of(params)``: a sequence with memory is
 ``SequenceWithMemory``, without it ``ReactiveSequence``) for loader-built nodes, from the py_trees
@@ -24,8 +24,9 @@ import py_trees
 from py_trees.behaviour import Behaviour
 
 from harvest_bt.tree.registry import REGISTRY
+from harvest_bt.tree.spec import ParamInfo
 
-from .paths import node_kind, node_params, node_subtree, node_type, param_text
+from .paths import declared_params, node_kind, node_params, node_subtree, node_type, param_text
 
 C, D = py_trees.composites, py_trees.decorators
 
@@ -85,8 +86,7 @@ def btcpp_tag(node: Behaviour) -> str:
     anything else is exported under its type name.
     """
     meta = getattr(node, "hbt", None)
-    spec = REGISTRY.get(meta.type_name) if meta is not None else None
-    if spec is not None:
+    if meta is not None and (spec := REGISTRY.get(meta.type_name)) is not None:
         return spec.btcpp_tag_of(meta.params)
     if isinstance(node, C.Sequence):
         return "SequenceWithMemory" if node.memory else "ReactiveSequence"
@@ -111,8 +111,7 @@ class _Exporter:
         self.trees: dict[str, ET.Element] = {}
         self.variants: dict[str, list[tuple[str, str]]] = {}
         self.ids = {main_tree_id}
-        self.leaf_models: dict[str, tuple[type, set[str]]] = {}
-        self.control_models: dict[str, tuple[str, set[str]]] = {}
+        self.models: dict[str, tuple[str, dict[str, ParamInfo], set[str]]] = {}
 
     def element(self, node: Behaviour, taken: set[str]) -> ET.Element:
         """The element for ``node`` (named uniquely among ``taken`` sibling names) and its descendants."""
@@ -133,11 +132,8 @@ class _Exporter:
         if tag in BTCPP_BUILTINS:
             return tag, _builtin_ports(node)
         params = node_params(node)
-        if node_kind(node) == "leaf":
-            self.leaf_models.setdefault(tag, (type(node), set()))[1].update(params)
-        else:
-            category = "Decorator" if node_kind(node) == "decorator" else "Control"
-            self.control_models.setdefault(tag, (category, set()))[1].update(params)
+        category = {"leaf": "Action", "decorator": "Decorator", "composite": "Control"}[node_kind(node)]
+        self.models.setdefault(tag, (category, declared_params(node), set()))[2].update(params)
         return tag, params
 
     def subtree_id(self, subtree: str, body_root: Behaviour) -> str:
@@ -155,27 +151,21 @@ class _Exporter:
         known.append((text, tree_id))
         return tree_id
 
-    def models(self) -> ET.Element:
-        """``<TreeNodesModel>``: leaf types with their parameters as ports, then non-standard controls."""
+    def nodes_model(self) -> ET.Element:
+        """``<TreeNodesModel>``: every non-built-in type, its declared and used parameters as input ports."""
         model = ET.Element("TreeNodesModel")
-        for tag in sorted(self.leaf_models):
-            cls, used = self.leaf_models[tag]
-            action = ET.SubElement(model, "Action", {"ID": tag})
-            declared = getattr(cls, "PARAMS", {})
+        order = {"Action": 0, "Control": 1, "Decorator": 2}
+        for tag, (category, declared, used) in sorted(self.models.items(), key=lambda i: (order[i[1][0]], i[0])):
+            entry = ET.SubElement(model, category, {"ID": tag})
             for name, info in declared.items():
                 attrs = {"name": name}
                 if info.default_value is not None:
                     attrs["default"] = param_text(info.default_value)
                 if info.data_type in PORT_TYPES:
                     attrs["type"] = PORT_TYPES[info.data_type]
-                ET.SubElement(action, "input_port", attrs).text = info.description or None
+                ET.SubElement(entry, "input_port", attrs).text = info.description or None
             for name in sorted(used - set(declared)):
-                ET.SubElement(action, "input_port", {"name": name})
-        for tag in sorted(self.control_models):
-            category, used = self.control_models[tag]
-            control = ET.SubElement(model, category, {"ID": tag})
-            for name in sorted(used):
-                ET.SubElement(control, "input_port", {"name": name})
+                ET.SubElement(entry, "input_port", {"name": name})
         return model
 
 
@@ -187,6 +177,6 @@ def to_btcpp_xml(root: Behaviour, main_tree_id: str) -> str:
     document = ET.Element("root", {"BTCPP_format": "4", "main_tree_to_execute": main_tree_id})
     document.append(main)
     document.extend(exporter.trees.values())
-    document.append(exporter.models())
+    document.append(exporter.nodes_model())
     ET.indent(document, space="  ")
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(document, encoding="unicode") + "\n"

@@ -48,7 +48,10 @@ def _symbol(node: Behaviour) -> str:
 
 
 def _label(node: Behaviour) -> str:
-    """Name (with glyph), then type and flags, then up to three key parameters, one per line."""
+    """Name (with glyph), then type and flags, then up to three key parameters, one per line.
+
+    A subtree node's tree is named by the dashed cluster around its expansion.
+    """
     lines = [_symbol(node) + node.name]
     second = type_and_flags(node)
     if second:
@@ -56,9 +59,6 @@ def _label(node: Behaviour) -> str:
     params = dict(list(display_params(node).items())[:MAX_LABEL_PARAMS])
     if params:
         lines.append(param_summary(params, limit=20))
-    subtree = node_subtree(node)
-    if subtree is not None:
-        lines.append(f"⇢ subtree '{subtree}'")
     return "\n".join(lines)
 
 

@@ -17,6 +17,9 @@ from typing import Any, Literal
 import py_trees
 from py_trees.behaviour import Behaviour
 
+from harvest_bt.tree.registry import REGISTRY
+from harvest_bt.tree.spec import ParamInfo
+
 Kind = Literal["leaf", "decorator", "composite"]
 
 # Constructor arguments of py_trees' own decorators, shown as parameters of nodes built without
@@ -117,13 +120,25 @@ def type_and_flags(node: Behaviour) -> list[str]:
     return items + [f"{key}={param_text(value)}" for key, value in node_flags(node).items()]
 
 
+def declared_params(node: Behaviour) -> dict[str, ParamInfo]:
+    """The parameters the node's type declares: the class's ``PARAMS``, else its registry spec's."""
+    declared = getattr(type(node), "PARAMS", None)
+    if declared is None:
+        spec = REGISTRY.get(node_type(node))
+        declared = spec.params_spec if spec is not None else {}
+    return declared
+
+
 def display_params(node: Behaviour) -> dict[str, Any]:
-    """Parameters worth showing: those differing from the class's declared defaults, flags excluded."""
-    declared = getattr(type(node), "PARAMS", {})
-    flags = node_flags(node)
+    """Parameters worth showing: set (not None), differing from the declared default, not a flag.
+
+    A subtree node's ``tree`` is left out: the views name the referenced tree on their own.
+    """
+    declared = declared_params(node)
+    hidden = set(node_flags(node)) | ({"tree"} if node_subtree(node) is not None else set())
     shown = {}
     for key, value in node_params(node).items():
-        if key in flags:
+        if key in hidden or value is None:
             continue
         info = declared.get(key)
         if info is not None and info.default_value is not None and _equal(value, info.default_value):

@@ -16,13 +16,14 @@ import dataclasses
 import enum
 import json
 import math
+import typing
 from pathlib import Path
 from types import TracebackType
 from typing import Any, TextIO
 
 import numpy as np
 from py_trees.behaviour import Behaviour
-from py_trees.blackboard import ActivityType, Blackboard
+from py_trees.blackboard import ActivityStream, ActivityType, Blackboard
 
 from .paths import node_kind, node_params, node_subtree, node_type, walk
 
@@ -161,19 +162,18 @@ class TickRecorder:
         self.reads = reads
         self.records: list[dict[str, Any]] = []
         self._owns_stream = Blackboard.activity_stream is None
-        self._stream()
-        Blackboard.activity_stream.clear()  # type: ignore[union-attr]
+        self._stream().clear()
         self._file: TextIO | None = None
         if path is not None:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
             self._file = open(path, "w", encoding="utf-8")  # noqa: SIM115 - closed in close()
 
     @staticmethod
-    def _stream() -> Any:
+    def _stream() -> ActivityStream:
         """The activity stream, (re-)enabled if absent (``Blackboard.clear()`` deletes it)."""
         if Blackboard.activity_stream is None:
             Blackboard.enable_activity_stream(maximum_size=ACTIVITY_STREAM_SIZE)
-        stream = Blackboard.activity_stream
+        stream = typing.cast(ActivityStream, Blackboard.activity_stream)
         stream.maximum_size = max(stream.maximum_size, ACTIVITY_STREAM_SIZE)
         return stream
 

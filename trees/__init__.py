@@ -1,0 +1,1 @@
+"""The shipped named trees (*.yaml) and driver profiles (profiles/*.yaml), installed as ``harvest_bt.trees``."""
