@@ -13,6 +13,7 @@ import py_trees
 import pytest
 from py_trees.common import Status
 
+from harvest_bt.tree import located_yaml
 from harvest_bt.tree.builtins import register_builtins
 from harvest_bt.tree.errors import TreeError, TreeLoadError, format_errors
 from harvest_bt.tree.loader import TreeLibrary
@@ -133,6 +134,26 @@ def test_all_errors_of_all_files_are_reported_in_one_pass(registry: Registry, tm
 def test_missing_search_path_entry(registry: Registry, tmp_path: Path) -> None:
     errors = load_errors([str(tmp_path / "nope")], registry)
     assert [str(e) for e in errors] == [f"{tmp_path / 'nope'}: no such file or directory"]
+
+
+@pytest.mark.parametrize(("text", "expected"), [
+    ("a: 1\n---\nb: 2\n", "f.yaml:2:1: invalid YAML: but found another document"
+                           " (expected a single document in the stream at 1:1)"),
+    ("a: !custom 1\n", "f.yaml:1:4: invalid YAML: could not determine a constructor for the tag '!custom'"),
+    ("a: !!set {x}\n", "f.yaml:1:4: invalid YAML: unsupported tag 'tag:yaml.org,2002:set'"),
+    ("b: &b {x: 1}\nc:\n  <<: *b\n", "f.yaml:3:3: invalid YAML: merge keys ('<<') are not supported"),
+    ("? [1]\n: 2\n", "f.yaml:1:3: invalid YAML: a mapping key must be a plain value"),
+])
+def test_yaml_faults(text: str, expected: str) -> None:
+    assert [str(e) for e in located_yaml.parse(text, "f.yaml").errors] == [expected]
+
+
+def test_located_values_remember_their_marks() -> None:
+    doc = located_yaml.parse("a: &x [1, {b: 2}]\nc: *x\n", "f.yaml")
+    assert doc.errors == [] and located_yaml.to_plain(doc.value) == {"a": [1, {"b": 2}], "c": [1, {"b": 2}]}
+    assert doc.value.key_marks["c"] == located_yaml.Mark("f.yaml", 2, 1)
+    assert doc.value["a"].item_marks[1] == located_yaml.Mark("f.yaml", 1, 11)
+    assert doc.value["a"][1].value_marks["b"] == located_yaml.Mark("f.yaml", 1, 15)
 
 
 def test_tree_error_format() -> None:

@@ -57,6 +57,20 @@ class Scripted(HarvestBehaviour):
         return Status[script[(self.ticks - 1) % len(script)]]
 
 
+class Shaped(HarvestBehaviour):
+    """A leaf with composite parameter types."""
+
+    PARAMS = {
+        "offset": ParamInfo(tuple[float, ...], required=False),
+        "gain": ParamInfo((int, float), default_value=1),
+        "mode": ParamInfo(str | None, required=False),
+        "table": ParamInfo(dict, required=False),
+    }
+
+    def update(self) -> Status:
+        return Status.SUCCESS
+
+
 class Boom(HarvestBehaviour):
     """A leaf whose constructor fails, as one with a bad driver configuration would."""
 
@@ -76,7 +90,7 @@ def clean_blackboard() -> None:
 def registry() -> Registry:
     reg = Registry()
     register_builtins(reg)
-    for cls in (Detect, TrackTarget, Scripted, Boom):
+    for cls in (Detect, TrackTarget, Scripted, Shaped, Boom):
         reg.add_leaf(cls.__name__, cls, origin=__name__)
     return reg
 
@@ -215,6 +229,24 @@ def test_leaf_constructor_failure_is_a_located_error_at_build(registry: Registry
     ]
 
 
+def test_parameter_types_are_checked_and_converted(registry: Registry, tmp_path: Path) -> None:
+    good = write(tmp_path / "good.yaml",
+                 "trees:\n  t:\n    root: {Shaped: {offset: [1, 2.5], gain: 2, mode: null, table: {a: [1]}}}\n")
+    params = TreeLibrary.load([good], registry).build("t").params
+    assert params == {"offset": (1.0, 2.5), "gain": 2, "mode": None, "table": {"a": [1]}}
+    assert type(params["table"]) is dict and type(params["table"]["a"]) is list    # plain values, no marks
+    bad = write(tmp_path / "bad.yaml",
+                "trees:\n  t:\n    root: {Shaped: {offset: [x], gain: '2', mode: 3, table: [1]}}\n")
+    with pytest.raises(TreeLoadError) as info:
+        TreeLibrary.load([bad], registry)
+    assert [e.message for e in info.value.errors] == [
+        "parameter 'offset' expects list of float, got list ['x']",
+        "parameter 'gain' expects int or float, got str '2'",
+        "parameter 'mode' expects str or null, got int 3",
+        "parameter 'table' expects mapping, got list [1]",
+    ]
+
+
 def test_same_file_given_twice_is_loaded_once(registry: Registry) -> None:
     library = TreeLibrary.load([FIXTURES, FIXTURES / "harvest.yaml", str(FIXTURES / "." / "deliver.yaml")], registry)
     assert "harvest" in library.names()
@@ -255,7 +287,7 @@ def test_btcpp_tags(registry: Registry) -> None:
         assert spec is not None
         return spec.btcpp_tag_of(params)
 
-    assert tag("Sequence", memory=True) == "SequenceWithMemory"
+    assert tag("Sequence", memory=True) == "Sequence"
     assert tag("Sequence", memory=False) == "ReactiveSequence"
     assert tag("Selector", memory=True) == "Fallback"
     assert tag("Selector", memory=False) == "ReactiveFallback"

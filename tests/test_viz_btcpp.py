@@ -11,7 +11,6 @@ from typing import Any
 import py_trees
 import pytest
 from py_trees.behaviour import Behaviour
-from py_trees.blackboard import Blackboard
 from py_trees.common import ParallelPolicy, Status
 from py_trees.parsers.behaviour_tree_xml import parse_behaviour_tree_xml
 from py_trees.ports import PortsMixin
@@ -117,14 +116,12 @@ def build_tree() -> Behaviour:
 
 
 @pytest.fixture(autouse=True)
-def registry_with_round_robin(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+def registry_with_round_robin(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A registry knowing only the project composite, so the tags below do not depend on the loader's."""
     registry = Registry()
     registry.add(NodeSpec(name="RoundRobin", kind=NodeKind.COMPOSITE, build=lambda n, p, c: None,
                           min_children=1, max_children=None, btcpp_tag="RoundRobin"))
     monkeypatch.setattr(btcpp_module, "REGISTRY", registry)
-    Blackboard.clear()
-    yield
-    Blackboard.clear()
 
 
 # Placeholders for tags py_trees' parser does not build itself; they accept any attribute.
@@ -188,7 +185,7 @@ def shape(node: Behaviour, depth: int = 0) -> Iterator[tuple[int, str, int, str]
 
 def test_btcpp_tag_mapping() -> None:
     child = py_trees.behaviours.Success("x")
-    assert btcpp_tag(C.Sequence("s", memory=True)) == "SequenceWithMemory"
+    assert btcpp_tag(C.Sequence("s", memory=True)) == "Sequence"
     assert btcpp_tag(C.Sequence("s", memory=False)) == "ReactiveSequence"
     assert btcpp_tag(C.Selector("s", memory=True)) == "Fallback"
     assert btcpp_tag(C.Selector("s", memory=False)) == "ReactiveFallback"
@@ -224,7 +221,7 @@ def test_export_structure_and_models(tmp_path: Path) -> None:
     main = trees["harvest"][0]
     assert main.tag == "Repeat" and main.attrib == {"name": "Harvest", "num_cycles": "-1"}
     attempt = main[0]
-    assert attempt.tag == "SequenceWithMemory"
+    assert attempt.tag == "Sequence"
     assert [(e.tag, e.attrib["name"]) for e in attempt][:3] == [("Detect", "Detect"), ("Detect", "Detect_2"),
                                                                ("Schedule", "Schedule_v2")]
     assert attempt[0].attrib["c_min"] == "0.7"
@@ -276,7 +273,7 @@ def test_py_trees_parser_reads_the_export_back(tmp_path: Path) -> None:
     assert len(names) == len(set(names))  # the parser's own check passed too
     tags = {node.name.split(".")[-1]: getattr(node, "behaviour_class_name", type(node).__name__)
             for node in parsed.iterate()}
-    assert tags["Harvest"] == "Repeat" and tags["Attempt"] == "SequenceWithMemory"
+    assert tags["Harvest"] == "Repeat" and tags["Attempt"] == "Sequence"
     assert tags["GraspOrRecover"] == "ReactiveFallback" and tags["Rotate"] == "RoundRobin"
     assert tags["Budget"] == "Timeout" and tags["Again"] == "RetryUntilSuccessful"
     assert tags["Once"] == "RunOnce" and tags["Try"] == "ForceSuccess" and tags["Stop"] == "ForceFailure"

@@ -8,7 +8,6 @@ import json
 import re
 import shutil
 import subprocess
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -82,13 +81,6 @@ def build_tree() -> py_trees.behaviour.Behaviour:
         Reader("Reader", "/target/state"),
     ])
     return root
-
-
-@pytest.fixture(autouse=True)
-def clean_blackboard() -> Iterator[None]:
-    Blackboard.clear()
-    yield
-    Blackboard.clear()
 
 
 def run(tmp_path: Path, ticks: int = 3, reads: bool = False) -> tuple[py_trees.behaviour.Behaviour, TickRecorder]:

@@ -39,7 +39,8 @@ def build_tree() -> py_trees.behaviour.Behaviour:
         "Approach",
         py_trees.composites.Sequence("ApproachSeq", memory=False, children=[Success("Go"), Success("Go")]),
     )
-    approach.hbt = NodeMeta("Subtree", "demo/Attempt/GraspOrRecover/Approach", {}, subtree="approach")
+    approach.hbt = NodeMeta("Subtree", "demo/Attempt/GraspOrRecover/Approach",
+                            {"tree": "approach", "params": {"T_max": 3}}, subtree="approach")
     grasp = py_trees.composites.Selector(
         "GraspOrRecover", memory=False,
         children=[approach, py_trees.decorators.Retry("Recover", Failure("Retract"), num_failures=2)],
@@ -54,7 +55,7 @@ Attempt (Sequence, memory=true)
 ├─ Detect (Success)
 ├─ Track (TrackTarget) T_max=7
 ├─ GraspOrRecover (Selector, memory=false)
-│  ├─ Approach (Subtree) ⇢ subtree 'approach'
+│  ├─ Approach (Subtree) params={"T_max":3} ⇢ subtree 'approach'
 │  │  └─ ApproachSeq (Sequence, memory=false)
 │  │     ├─ Go (Success)
 │  │     └─ Go (Success)

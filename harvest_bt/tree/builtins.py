@@ -125,7 +125,7 @@ def _composites() -> list[NodeSpec]:
     return [
         NodeSpec("Sequence", build=lambda n, p, c: py_trees.composites.Sequence(n, memory=p["memory"], children=c),
                  params_spec={"memory": _MEMORY}, doc="tick children in order until one fails or runs",
-                 btcpp_tag_for=_memory_tag("SequenceWithMemory", "ReactiveSequence"), **composite),
+                 btcpp_tag_for=_memory_tag("Sequence", "ReactiveSequence"), **composite),
         NodeSpec("Selector", build=lambda n, p, c: py_trees.composites.Selector(n, memory=p["memory"], children=c),
                  params_spec={"memory": _MEMORY}, doc="tick children in priority order until one succeeds or runs",
                  btcpp_tag_for=_memory_tag("Fallback", "ReactiveFallback"), **composite),
@@ -187,7 +187,7 @@ def _decorators() -> list[NodeSpec]:
         "FailureIsSuccess": ("turn FAILURE into SUCCESS", "ForceSuccess"),
         "FailureIsRunning": ("turn FAILURE into RUNNING", None),
         "RunningIsFailure": ("turn RUNNING into FAILURE", None),
-        "RunningIsSuccess": ("turn RUNNING into SUCCESS", "ForceSuccess"),
+        "RunningIsSuccess": ("turn RUNNING into SUCCESS", None),
         "SuccessIsRunning": ("turn SUCCESS into RUNNING", None),
         "PassThrough": ("return the child's status unchanged", None),
     }

@@ -131,13 +131,14 @@ class _Sources:
         data = self.document(path, file)
         scope: dict[str, Any] = {}
         if data is not None:
-            for inc_path, inc_file in self._includes(data, path, file, (*including, path)):
+            for inc_path, inc_file in self._includes(data, file, (*including, path)):
                 scope.update(self.scope(inc_path, inc_file, (*including, path)))
             scope.update(self._own_params(data))
         self._scopes[path] = scope
         return scope
 
-    def _includes(self, data: LocatedDict, path: Path, file: str, chain: tuple[Path, ...]) -> list[tuple[Path, str]]:
+    def _includes(self, data: LocatedDict, file: str, chain: tuple[Path, ...]) -> list[tuple[Path, str]]:
+        """The included files (resolved path, shown name), relative to ``file``; faulty ones left out."""
         if data.get("include") is None:
             return []
         items = data["include"]
@@ -150,8 +151,8 @@ class _Sources:
             if not isinstance(item, str):
                 self.errors.append(mark.error("", f"an include must be a file name, got {_describe(to_plain(item))}"))
                 continue
-            inc_path = (path.parent / item).resolve()
             inc_file = str(Path(file).parent / item)
+            inc_path = Path(inc_file).resolve()
             if not inc_path.is_file():
                 self.errors.append(mark.error("", f"cannot include {item!r}: no such file"))
             elif inc_path in chain:
@@ -753,7 +754,8 @@ class TreeLibrary:
     def build(self, name: str, overrides: dict[str, Any] | None = None) -> py_trees.behaviour.Behaviour:
         """A fresh py_trees tree for ``name``; ``overrides`` act like a Subtree call's ``params``.
 
-        Every node gets ``node.hbt`` (:class:`NodeMeta`). Raises :class:`TreeLoadError` for an unknown
+        Every node gets ``node.hbt`` (:class:`NodeMeta`; ``file`` is the file name as given to
+        :meth:`load`, as in error messages; ``params`` are the resolved values). Raises :class:`TreeLoadError` for an unknown
         tree or override name, a value an override makes invalid, or a node constructor that raises.
         """
         tree = self._tree(name)

@@ -8,7 +8,7 @@ items); scalars stay plain Python values (their marks live in the enclosing cont
 constructed by the SafeLoader itself, so YAML 1.1 typing (ints, floats, bools, null) is PyYAML's.
 
 Faults become :class:`~harvest_bt.tree.errors.TreeError`: syntax errors at the problem mark, duplicate
-mapping keys, non-scalar keys, unsupported tags, an empty file.
+mapping keys, non-scalar keys, merge keys (``<<``), unsupported tags, an empty file.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from .errors import TreeError
 
 _MAP_TAG = "tag:yaml.org,2002:map"
 _SEQ_TAG = "tag:yaml.org,2002:seq"
+_MERGE_TAG = "tag:yaml.org,2002:merge"
 
 
 @dataclass(frozen=True)
@@ -144,6 +145,9 @@ class _Converter:
             key_mark = self.mark(key_node)
             if not isinstance(key_node, yaml.ScalarNode):
                 self.errors.append(key_mark.error("", "invalid YAML: a mapping key must be a plain value"))
+                continue
+            if key_node.tag == _MERGE_TAG:
+                self.errors.append(key_mark.error("", "invalid YAML: merge keys ('<<') are not supported"))
                 continue
             key = self.convert(key_node)
             if key in out:

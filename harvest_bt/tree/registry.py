@@ -39,8 +39,8 @@ class NodeSpec:
     against ``params_spec`` and resolved. ``min_children``/``max_children`` bound the child count
     (``None`` = unbounded). ``btcpp_tag`` is the BehaviorTree.CPP v4 element name used on export;
     ``btcpp_tag_for(params)``, when set, picks it from the resolved params instead (a Sequence with
-    memory is ``SequenceWithMemory``, without it ``ReactiveSequence``); :meth:`btcpp_tag_of` applies
-    the rule. ``validate(params, child_names)``, when set, checks what ``params_spec`` cannot express
+    memory is ``Sequence``, since py_trees restarts a memory sequence after a failure as BT.CPP's
+    Sequence does; without memory it is ``ReactiveSequence``); :meth:`btcpp_tag_of` applies the rule. ``validate(params, child_names)``, when set, checks what ``params_spec`` cannot express
     (cross-parameter rules, names of children) and returns ``(parameter or None, message)`` problems,
     reported by the loader at that parameter's value or at the node.
     """

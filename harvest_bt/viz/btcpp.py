@@ -7,7 +7,7 @@ one that differs (other parameters) gets ``name_2``, ``name_3``, ... ``<TreeNode
 every leaf type and every non-standard control node, with their parameters as input ports.
 
 Tags come from the registry (``NodeSpec.btcpp_tag_of(params)``: a sequence with memory is
-``SequenceWithMemory``, without it ``ReactiveSequence``) for loader-built nodes, from the py_trees
+``Sequence`` (py_trees restarts a memory sequence after a failure, as BT.CPP's Sequence does), without it ``ReactiveSequence``) for loader-built nodes, from the py_trees
 class for plain ones, else the type name. A BT.CPP built-in gets its own ports (``msec``,
 ``num_attempts``, ...) computed from the instance; any other node exports its params as attributes.
 Names are made unique among siblings (``_2``, ``_3``) and dots become ``_``, which
@@ -81,15 +81,15 @@ def _builtin_ports(node: Behaviour) -> dict[str, Any]:
 def btcpp_tag(node: Behaviour) -> str:
     """The BT.CPP v4 element name for ``node``.
 
-    A loader-built node takes its registry spec's :meth:`~harvest_bt.tree.registry.NodeSpec.btcpp_tag_of`
-    its params; a plain py_trees node maps from its class (a sequence or selector by its ``memory``);
-    anything else is exported under its type name.
+    A loader-built node whose type is registered gets ``NodeSpec.btcpp_tag_of(hbt.params)``; a plain
+    py_trees node maps from its class (a sequence or selector by its ``memory``); anything else is
+    exported under its type name.
     """
     meta = getattr(node, "hbt", None)
     if meta is not None and (spec := REGISTRY.get(meta.type_name)) is not None:
         return spec.btcpp_tag_of(meta.params)
     if isinstance(node, C.Sequence):
-        return "SequenceWithMemory" if node.memory else "ReactiveSequence"
+        return "Sequence" if node.memory else "ReactiveSequence"
     if isinstance(node, C.Selector):
         return "Fallback" if node.memory else "ReactiveFallback"
     return next((tag for cls, tag in _CLASS_TAGS if isinstance(node, cls)), node_type(node))

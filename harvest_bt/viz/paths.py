@@ -97,7 +97,7 @@ def node_params(node: Behaviour) -> dict[str, Any]:
     params = getattr(node, "params", None)
     if isinstance(params, dict):
         return dict(params)
-    names = _DECORATOR_ARGS.get(type(node), ())
+    names = next((args for cls, args in _DECORATOR_ARGS.items() if isinstance(node, cls)), ())
     return {name: getattr(node, name) for name in names if hasattr(node, name)}
 
 

@@ -1,0 +1,3 @@
+# Includes b.yaml, which includes this file back.
+include: [b.yaml]
+params: {x: 1}
