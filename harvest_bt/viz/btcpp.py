@@ -7,8 +7,8 @@ one that differs (other parameters) gets ``name_2``, ``name_3``, ... ``<TreeNode
 every leaf type and every non-standard control node, with their parameters as input ports.
 
 Tags come from the registry (``NodeSpec.btcpp_tag_of(params)``: a sequence with memory is
-``Sequence`` (py_trees restarts a memory sequence after a failure, as BT.CPP's Sequence does), without it ``ReactiveSequence``) for loader-built nodes, from the py_trees
-class for plain ones, else the type name. A BT.CPP built-in gets its own ports (``msec``,
+``Sequence``, which like py_trees' restarts after a failure; without memory ``ReactiveSequence``)
+for loader-built nodes, from the py_trees class for plain ones, else the type name. A BT.CPP built-in gets its own ports (``msec``,
 ``num_attempts``, ...) computed from the instance; any other node exports its params as attributes.
 Names are made unique among siblings (``_2``, ``_3``) and dots become ``_``, which
 makes every name unique once py_trees' XML parser has expanded the subtrees and prefixed each name
