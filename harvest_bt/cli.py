@@ -162,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING if not getattr(args, "verbose", False) else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")
     from harvest_bt.tree.errors import TreeLoadError
+    from harvest_bt.tree.registry import PluginError
     from harvest_bt.viz.dot import GraphvizMissing
 
     try:
@@ -174,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as err:
         print(f"harvest-bt: error: {err}", file=sys.stderr)
         return EXIT_USAGE
-    except GraphvizMissing as err:
+    except (GraphvizMissing, PluginError) as err:
         print(f"harvest-bt: error: {err}", file=sys.stderr)
         return EXIT_USAGE
     except BrokenPipeError:

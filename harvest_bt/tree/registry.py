@@ -119,6 +119,27 @@ def register_leaf(name: str | None = None) -> Callable[[type], type]:
     return wrap
 
 
+class PluginError(RuntimeError):
+    """A ``harvest_bt.leaves`` entry point that cannot be loaded; the message names it in one line."""
+
+
+def load_entry_points(registry: Registry) -> list[str]:
+    """Register the leaves of every installed ``harvest_bt.leaves`` entry point; returns their names."""
+    loaded = []
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        try:
+            obj = ep.load()
+            if isinstance(obj, type):
+                registry.add_leaf(ep.name, obj, origin=ep.value)
+            elif not isinstance(obj, ModuleType):
+                raise TypeError("expected a module or a HarvestBehaviour class")
+        except Exception as exc:
+            raise PluginError(f"entry point '{ep.name} = {ep.value}' ({ENTRY_POINT_GROUP}): "
+                              f"{type(exc).__name__}: {exc}") from exc
+        loaded.append(ep.name)
+    return loaded
+
+
 _loaded = False
 
 
@@ -130,10 +151,5 @@ def default_registry() -> Registry:
         from . import builtins  # noqa: F401  (registers composites and decorators)
         import harvest_bt.behaviours  # noqa: F401  (registers the built-in leaves)
 
-        for ep in entry_points(group=ENTRY_POINT_GROUP):
-            obj = ep.load()
-            if isinstance(obj, type):
-                REGISTRY.add_leaf(ep.name, obj, origin=ep.value)
-            elif not isinstance(obj, ModuleType):
-                raise TypeError(f"entry point {ep.name} = {ep.value}: expected a module or a leaf class")
+        load_entry_points(REGISTRY)
     return REGISTRY

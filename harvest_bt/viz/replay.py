@@ -46,7 +46,9 @@ h2 { font-size: 13px; margin: .2em 0 .5em; text-transform: uppercase; letter-spa
 .badge { display: inline-block; padding: 0 .4em; border-radius: 3px; }
 table { border-collapse: collapse; width: 100%; font-family: ui-monospace, monospace; font-size: 12px; }
 td, th { text-align: left; vertical-align: top; padding: 2px 4px; border-bottom: 1px solid #eee; }
-td.value { word-break: break-all; }
+td.value { word-break: break-word; overflow-wrap: anywhere; min-width: 12em; max-width: 28em;
+           font-family: monospace; font-size: 11px; }
+td.writer { white-space: nowrap; }
 tr.fresh { background: #fff3b0; }
 .muted { color: #888; }
 ul.plain { list-style: none; padding: 0; margin: 0; font-family: ui-monospace, monospace; font-size: 12px; }
@@ -135,7 +137,9 @@ _JS = r"""
       const tr = make("tr", e.i === i ? "fresh" : "");
       tr.appendChild(make("td", "", key));
       tr.appendChild(make("td", "value", show(e.value)));
-      tr.appendChild(make("td", "muted", e.by + " @" + records[e.i].tick));
+      const writer = make("td", "muted writer", e.by.split("/").slice(-2).join("/") + " @" + records[e.i].tick);
+      writer.title = e.by;
+      tr.appendChild(writer);
       body.appendChild(tr);
     });
     if (!body.children.length) {
