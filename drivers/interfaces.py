@@ -32,9 +32,26 @@ class Camera(Protocol):
 
 @runtime_checkable
 class Arm(Protocol):
-    """Joint-level arm: state and streamed joint-position commands (the real-arm adapter interface)."""
+    """Joint-level arm: the adapter interface a real arm implements to run harvest-bt trees.
+
+    Kinematics never come from the arm: they come from the same URDF through Pinocchio, so an
+    adapter only moves joints. The sim arm is the first implementation.
+
+    - ``joint_names``: the arm joints in URDF order (the gripper is a separate driver).
+    - ``servo_rate``: Hz at which joint-position setpoints are streamed (e.g. 120, 500).
+    - ``joint_positions()`` / ``joint_velocities()``: measured state, rad and rad/s.
+    - ``command_joint_positions(q)``: take ``q`` as the setpoint for one servo period and return when
+      that period is over (a real adapter paces to its controller's clock; the sim steps physics).
+      Setpoints arrive already smoothed (Ruckig, jerk-limited) and within the URDF limits.
+    - ``stop()``: hold the current position; called on every fault and halt.
+    """
+
+    joint_names: list[str]
+    servo_rate: float
 
     def joint_positions(self) -> np.ndarray: ...
+
+    def joint_velocities(self) -> np.ndarray: ...
 
     def command_joint_positions(self, q: np.ndarray) -> None: ...
 

@@ -34,12 +34,18 @@ class ManualClock:
 class MockArm:
     """Joint state = TCP pose [p (3), rotvec (3)]; commands are applied instantly."""
 
+    joint_names = ["x", "y", "z", "rx", "ry", "rz"]
+    servo_rate = 12.0
+
     def __init__(self, q0: np.ndarray) -> None:
         self.q = np.asarray(q0, float).copy()
         self.stopped = False
 
     def joint_positions(self) -> np.ndarray:
         return self.q.copy()
+
+    def joint_velocities(self) -> np.ndarray:
+        return np.zeros(6)
 
     def command_joint_positions(self, q: np.ndarray) -> None:
         self.q = np.asarray(q, float).copy()
