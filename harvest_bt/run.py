@@ -1,8 +1,10 @@
 """One run of a named tree on a driver profile, with its dumps (the `harvest-bt run` command).
 
 Writes into the output directory: ``ticks.jsonl`` (per tick: every node's status, blackboard writes
-and their writers), ``tree.svg``, ``attempts.json``, ``summary.json`` and a self-contained
-``replay.html``. The files are written even when the run ends in a fault, so nothing is lost.
+and their writers), ``tree.svg``, ``attempts.json``, ``summary.json``, a self-contained
+``replay.html``, ``trace.npz`` (per control step, see :mod:`harvest_bt.trace`) and
+``overlays/query_NNNN.png`` (what perception and tracking saw at each policy query). The files are
+written even when the run ends in a fault, so nothing is lost.
 """
 
 from __future__ import annotations
@@ -19,9 +21,12 @@ import py_trees
 
 from harvest_bt import blackboard as bbk
 from harvest_bt.metrics import summarise
+from harvest_bt.behaviours.common import read_target
 from harvest_bt.runtime import Drivers, NodeExecutionError, RunResult, TreeRunner
+from harvest_bt.trace import TraceRecorder
 from harvest_bt.tree.loader import TreeLibrary
 from harvest_bt.viz.dot import GraphvizMissing, render, to_dot
+from harvest_bt.viz.overlay import draw_overlay, save_png
 from harvest_bt.viz.recorder import TickRecorder, tree_structure
 from harvest_bt.viz.replay import write_replay_html
 
@@ -54,24 +59,36 @@ def fresh_blackboard() -> None:
 
 def run_tree(library: TreeLibrary, name: str, drivers: Drivers, out_dir: Path | None = None,
              overrides: dict[str, Any] | None = None, max_ticks: int = 200_000,
-             on_attempt: Callable[[dict[str, Any]], None] | None = None) -> RunReport:
-    """Build ``name`` with ``overrides``, tick it on ``drivers`` to the end, and write the dumps."""
+             on_attempt: Callable[[dict[str, Any]], None] | None = None,
+             on_tick: Callable[[int, float], None] | None = None) -> RunReport:
+    """Build ``name`` with ``overrides``, tick it on ``drivers`` to the end, and write the dumps.
+
+    ``on_attempt(record)`` is called as each attempt is recorded, ``on_tick(tick, clock_s)`` after
+    every tick (progress display)."""
     fresh_blackboard()
     root = library.build(name, overrides=overrides)
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
     recorder = TickRecorder(root, out_dir / "ticks.jsonl" if out_dir else None)
     reader = py_trees.blackboard.Client(name="harvest-bt-run")
-    reader.register_key(key=bbk.ATTEMPTS, access=py_trees.common.Access.READ)
-    reader.register_key(key=bbk.END_REASON, access=py_trees.common.Access.READ)
+    for key in (bbk.ATTEMPTS, bbk.END_REASON):
+        reader.register_key(key=key, access=py_trees.common.Access.READ)
+    trace = TraceRecorder(drivers) if out_dir is not None and hasattr(drivers.motion, "step_observers") else None
+    if trace is not None:
+        drivers.motion.step_observers.append(trace)
+    overlays = _OverlayWriter(out_dir / "overlays") if out_dir is not None else None
     seen = 0
 
     def attempts() -> list[dict[str, Any]]:
         return list(reader.get(bbk.ATTEMPTS)) if reader.exists(bbk.ATTEMPTS) else []
 
-    def on_tick(tick: int, tree_root: py_trees.behaviour.Behaviour) -> None:
+    def after_tick(tick: int, tree_root: py_trees.behaviour.Behaviour) -> None:
         nonlocal seen
-        recorder.record(tick, float(drivers.clock.now()))
+        record = recorder.record(tick, float(drivers.clock.now()))
+        if overlays is not None and any(a["key"] == bbk.E_T for a in record["activity"]):
+            overlays.write(tick)
+        if on_tick is not None:
+            on_tick(tick, float(drivers.clock.now()))
         if on_attempt is not None:
             done = attempts()
             for record in done[seen:]:
@@ -80,9 +97,12 @@ def run_tree(library: TreeLibrary, name: str, drivers: Drivers, out_dir: Path | 
 
     t0_wall, t0_sim = time.perf_counter(), float(drivers.clock.now())
     try:
-        result = TreeRunner(root, drivers, name, on_tick=on_tick).run(max_ticks=max_ticks)
+        result = TreeRunner(root, drivers, name, on_tick=after_tick).run(max_ticks=max_ticks)
     finally:
         recorder.close()
+        if trace is not None:
+            drivers.motion.step_observers.remove(trace)
+            trace.save(out_dir / "trace.npz")
     wall = time.perf_counter() - t0_wall
     done = attempts()
     end_reason = reader.get(bbk.END_REASON) if reader.exists(bbk.END_REASON) else None
@@ -97,10 +117,39 @@ def run_tree(library: TreeLibrary, name: str, drivers: Drivers, out_dir: Path | 
     return report
 
 
+class _OverlayWriter:
+    """Draws the perception/target overlay of a policy query from the blackboard (a reader only)."""
+
+    def __init__(self, directory: Path) -> None:
+        self.directory = directory
+        self.bb = py_trees.blackboard.Client(name="harvest-bt-overlays")
+        for key in (bbk.FRAME, bbk.DETECTIONS, bbk.CANDIDATES, bbk.P_HAT, bbk.MASK, bbk.MASK_POSE, bbk.VALID,
+                    bbk.CONFIDENCE, bbk.N_LOST, bbk.SOURCE_ID):
+            self.bb.register_key(key=key, access=py_trees.common.Access.READ)
+        self.count = 0
+
+    def read(self, key: str, default: Any = None) -> Any:
+        return self.bb.get(key) if self.bb.exists(key) else default
+
+    def write(self, tick: int) -> None:
+        frame = self.read(bbk.FRAME)
+        if frame is None:
+            return
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self.count += 1
+        image = draw_overlay(frame, self.read(bbk.DETECTIONS, []), self.read(bbk.CANDIDATES, []),
+                             read_target(self), caption=f"query {self.count}, tick {tick}, t={frame.stamp:.2f} s")
+        save_png(self.directory / f"query_{self.count:04d}.png", image)
+
+
 def _write_outputs(out_dir: Path, root: py_trees.behaviour.Behaviour, recorder: TickRecorder,
                    report: RunReport, drivers: Drivers) -> dict[str, Path]:
     files = {"ticks": out_dir / "ticks.jsonl", "attempts": out_dir / "attempts.json",
              "summary": out_dir / "summary.json", "replay": out_dir / "replay.html"}
+    if (out_dir / "trace.npz").exists():
+        files["trace"] = out_dir / "trace.npz"
+    if (out_dir / "overlays").is_dir():
+        files["overlays"] = out_dir / "overlays"
     files["attempts"].write_text(json.dumps(report.attempts, indent=1))
     summary = dict(report.summary, tree=report.tree, status=report.result.status.name, ticks=report.result.ticks,
                    end_reason=report.end_reason, sim_time_s=round(report.sim_time_s, 3),

@@ -1,0 +1,103 @@
+"""The scripted demonstrator: a chunk policy that plays the teleoperator (DESIGN §6, §8).
+
+From the harvest-point state e_t and the end-effector state x_t it does what a person with a leader
+arm does: line the gripper up with the fruit on the approach axis (pre-grasp, fingers horizontal),
+come in along that axis until the fingers enclose the fruit body, and close. It goes through the
+same Policy interface as ACT, so it drives the same tree, records the demonstrations ACT learns
+from, and runs `harvest-bt run harvest` until a learned policy exists.
+
+The approach axis is the horizontal radial direction from the base to P̂, the same convention as
+the pre-grasp pose of the scheduler (eq. 8). Like a person it trusts the last known P̂ while the
+target is held (v = 0). Noise and speed are configurable; a seed makes it reproducible.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from harvest_bt.method.scheduling import pregrasp_position
+from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
+
+UP = np.array([0.0, 0.0, 1.0])
+
+
+def approach_axis(P: np.ndarray) -> np.ndarray:
+    """Unit horizontal direction from the base z axis to P (x_B when P is on the axis)."""
+    radial = np.array([P[0], P[1], 0.0])
+    n = np.linalg.norm(radial)
+    return radial / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
+
+
+def grasp_orientation(axis: np.ndarray) -> np.ndarray:
+    """R_BE with the tool z along ``axis`` and x up, so the fingers (±y_E) open horizontally."""
+    z = axis / np.linalg.norm(axis)
+    x = UP - z * (UP @ z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+class ScriptedDemonstrator:
+    """Pre-grasp → in along the approach axis → close, as an H×7 chunk of base-frame displacements.
+
+    ``speed`` (m/s) and ``rot_speed`` (rad/s) bound the motion per action at ``control_rate``;
+    ``standoff`` is the pre-grasp distance before the harvest point; ``grasp_depth`` how far past the
+    harvest point (into the fruit body, along the axis) the TCP goes before closing, about the fruit
+    radius; ``align_tolerance`` the lateral error under which the gripper comes in; ``noise`` the
+    standard deviation of a per-action displacement error (m), as a hand would make.
+    """
+
+    name = "scripted-demonstrator"
+
+    def __init__(self, chunk_size: int = 100, control_rate: float = 12.0, speed: float = 0.08,
+                 rot_speed: float = 0.8, standoff: float = 0.10, grasp_depth: float = 0.035,
+                 align_tolerance: float = 0.01, close_tolerance: float = 0.006, noise: float = 0.0,
+                 seed: int | None = None) -> None:
+        self.chunk_size, self.control_rate = chunk_size, control_rate
+        self.step, self.rot_step = speed / control_rate, rot_speed / control_rate
+        self.standoff, self.grasp_depth = standoff, grasp_depth
+        self.align_tolerance, self.close_tolerance, self.noise = align_tolerance, close_tolerance, noise
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+
+    def reset(self) -> None:
+        """Restart the noise sequence (one demonstration = one reset)."""
+        self.rng = np.random.default_rng(self.seed)
+
+    def predict(self, rgb: np.ndarray, x_t: np.ndarray, e_t: np.ndarray) -> np.ndarray:
+        P = np.asarray(e_t[3:6], float)
+        axis = approach_axis(P)
+        pre = pregrasp_position(P, self.standoff)
+        goal = P + self.grasp_depth * axis
+        R_goal = grasp_orientation(axis)
+        p = np.asarray(x_t[:3], float).copy()
+        R = rotvec_to_matrix(np.asarray(x_t[3:6], float))
+        closing = False
+        coming_in = self._on_line(p, P, axis, self.align_tolerance * 2.0)
+        chunk = np.zeros((self.chunk_size, 7))
+        for i in range(self.chunk_size):
+            coming_in = coming_in or self._on_line(p, P, axis, self.align_tolerance)
+            closing = closing or np.linalg.norm(goal - p) <= self.close_tolerance
+            delta = np.zeros(3) if closing else self._towards(p, goal if coming_in else pre)
+            if self.noise > 0 and not closing:
+                delta = delta + self.rng.normal(0.0, self.noise, 3)
+            d_rot = self._rotation_towards(R, R_goal)
+            chunk[i, :3], chunk[i, 3:6], chunk[i, 6] = delta, d_rot, 0.0 if closing else 1.0
+            p = p + delta
+            R = rotvec_to_matrix(d_rot) @ R
+        return chunk
+
+    def _on_line(self, p: np.ndarray, P: np.ndarray, axis: np.ndarray, tolerance: float) -> bool:
+        """Within ``tolerance`` of the approach line, on the robot's side of the pre-grasp point or past it."""
+        rel = p - P
+        along = rel @ axis
+        return np.linalg.norm(rel - along * axis) <= tolerance and along >= -self.standoff - tolerance
+
+    def _towards(self, p: np.ndarray, target: np.ndarray) -> np.ndarray:
+        delta = target - p
+        n = np.linalg.norm(delta)
+        return delta if n <= self.step else delta * (self.step / n)
+
+    def _rotation_towards(self, R: np.ndarray, R_goal: np.ndarray) -> np.ndarray:
+        r = matrix_to_rotvec(R_goal @ R.T)
+        n = np.linalg.norm(r)
+        return r if n <= self.rot_step else r * (self.rot_step / n)

@@ -1,0 +1,61 @@
+"""The scripted demonstrator: pre-grasp, in along the approach axis, close — checked on its own chunks."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from harvest_bt.drivers.demonstrator import ScriptedDemonstrator, approach_axis, grasp_orientation
+from harvest_bt.method.state import ee_state, harvest_point_state
+from harvest_bt.method.transforms import rotvec_to_matrix
+
+HOME = np.array([0.30, 0.0, 0.50])
+R_HOME = grasp_orientation(np.array([1.0, 0.0, 0.0]))
+
+
+def rollout(policy, P, p=HOME, R=R_HOME, queries=12, k=50):
+    """Integrate k actions of each chunk, re-querying like the tree does; returns positions and openings."""
+    p, R = p.copy(), R.copy()
+    ps, gs = [p.copy()], []
+    for _ in range(queries):
+        chunk = policy.predict(None, ee_state(p, R, 1.0), harvest_point_state(P, p, True, 0.9))
+        for a in chunk[:k]:
+            p = p + a[:3]
+            R = rotvec_to_matrix(a[3:6]) @ R
+            ps.append(p.copy())
+            gs.append(a[6])
+    return np.array(ps), np.array(gs), R
+
+
+def test_grasp_orientation_points_the_tool_along_the_axis_with_fingers_horizontal():
+    axis = approach_axis(np.array([0.6, 0.3, 0.5]))
+    R = grasp_orientation(axis)
+    assert np.allclose(R[:, 2], axis) and abs(R[2, 1]) < 1e-12 and np.allclose(R.T @ R, np.eye(3))
+    assert np.allclose(grasp_orientation(np.array([1.0, 0, 0])), [[0, 0, 1], [0, -1, 0], [1, 0, 0]])
+
+
+def test_it_passes_the_pregrasp_comes_in_on_the_axis_and_closes_at_the_fruit_body():
+    P = np.array([0.70, 0.15, 0.55])
+    policy = ScriptedDemonstrator()
+    ps, gs, R = rollout(policy, P)
+    axis = approach_axis(P)
+    goal = P + policy.grasp_depth * axis
+    first_close = int(np.argmax(gs < 0.5))
+    assert gs[first_close] == 0.0 and np.all(gs[first_close:] == 0.0)
+    assert np.linalg.norm(ps[first_close] - goal) <= policy.close_tolerance + policy.step
+    assert np.allclose(R[:, 2], axis, atol=1e-3)
+    # the last 8 cm before the goal are on the approach line (lateral error under 2 cm)
+    rel = ps[: first_close + 1] - P
+    along = rel @ axis
+    lateral = np.linalg.norm(rel - np.outer(along, axis), axis=1)
+    near = along > -0.08
+    assert near.any() and lateral[near].max() <= 0.02
+    # speed bound per action
+    assert np.linalg.norm(np.diff(ps, axis=0), axis=1).max() <= policy.step + 1e-12
+
+
+def test_noise_is_seeded():
+    P = np.array([0.7, 0.0, 0.5])
+    a = ScriptedDemonstrator(noise=0.002, seed=3).predict(None, ee_state(HOME, R_HOME, 1), harvest_point_state(P, HOME, True, 1))
+    b = ScriptedDemonstrator(noise=0.002, seed=3).predict(None, ee_state(HOME, R_HOME, 1), harvest_point_state(P, HOME, True, 1))
+    c = ScriptedDemonstrator(noise=0.002, seed=4).predict(None, ee_state(HOME, R_HOME, 1), harvest_point_state(P, HOME, True, 1))
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
