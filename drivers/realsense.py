@@ -50,7 +50,7 @@ def _one_line(err: BaseException) -> str:
     return " ".join(str(err).split())
 
 
-def _stream_offers(rs: ModuleType, device: Any) -> dict[tuple[Any, Any], set[tuple[int, int, int]]]:
+def _stream_offers(device: Any) -> dict[tuple[Any, Any], set[tuple[int, int, int]]]:
     """Every (stream, format) the device offers, mapped to its (width, height, fps) modes."""
     offers: dict[tuple[Any, Any], set[tuple[int, int, int]]] = {}
     for sensor in device.query_sensors():
@@ -133,8 +133,7 @@ class RealSenseCamera:
             resolved = config.resolve(rs.pipeline_wrapper(pipeline))
         except RuntimeError as err:
             raise RealSenseError(f"cannot open {source}: {_one_line(err)}") from None
-        offers = _stream_offers(rs, resolved.get_device())
-        del resolved  # release the device: the pipeline opens it again with the chosen streams
+        offers = _stream_offers(resolved.get_device())
         color_format = self._pick_color_format(rs, offers, source)
         self._bgr = color_format == rs.format.bgr8
         config.enable_stream(rs.stream.color, self.width, self.height, color_format, self.fps)
@@ -254,7 +253,9 @@ class RealSenseCamera:
         self.serial = self.serial or next(iter(found))
         config.enable_device(self.serial)
 
-    def _pick_color_format(self, rs: ModuleType, offers: dict, source: str) -> Any:
+    def _pick_color_format(
+        self, rs: ModuleType, offers: dict[tuple[Any, Any], set[tuple[int, int, int]]], source: str
+    ) -> Any:
         """rgb8 if offered at the requested mode, else bgr8, with z16 depth; else a clear error."""
         mode = (self.width, self.height, self.fps)
         if mode in offers.get((rs.stream.depth, rs.format.z16), set()):

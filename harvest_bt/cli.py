@@ -119,6 +119,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from harvest_bt.drivers.profiles import ProfileError, load_profile
     from harvest_bt.metrics import format_summary
     from harvest_bt.run import run_tree
+    from tqdm import tqdm
 
     try:
         profile = load_profile(args.profile)
@@ -136,13 +137,23 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"tree '{args.name}' on profile '{profile.name}'; policy: {getattr(policy, 'name', type(policy).__name__)}"
           f" ({type(policy).__name__}); output: {out_dir}")
 
+    progress = tqdm(unit=" ticks", leave=False, dynamic_ncols=True, disable=not sys.stderr.isatty())
+
     def on_attempt(a: dict) -> None:
         outcome = "success" if a["success"] else f"failure ({a['failure_reason']})"
         ct = f", cycle {a['cycle_time_s']:.1f} s" if a.get("cycle_time_s") is not None else ""
-        print(f"  attempt {a['attempt']:2d}: fruit {a['fruit_id']}, φ={a['phi']:.2f}: {outcome}{ct}", flush=True)
+        progress.write(f"  attempt {a['attempt']:2d}: fruit {a['fruit_id']}, φ={a['phi']:.2f}: {outcome}{ct}")
 
-    report = run_tree(library, args.name, drivers, out_dir=out_dir, overrides=overrides,
-                      max_ticks=args.max_ticks, on_attempt=on_attempt)
+    def on_tick(tick: int, clock_s: float) -> None:
+        progress.update(1)
+        if tick % 12 == 0:
+            progress.set_postfix_str(f"run clock {clock_s:.1f} s", refresh=False)
+
+    try:
+        report = run_tree(library, args.name, drivers, out_dir=out_dir, overrides=overrides,
+                          max_ticks=args.max_ticks, on_attempt=on_attempt, on_tick=on_tick)
+    finally:
+        progress.close()
     print(f"episode ended: {report.end_reason}")
     print(format_summary(report.summary))
     rtf = report.sim_time_s / report.wall_time_s if report.wall_time_s > 0 else float("inf")
