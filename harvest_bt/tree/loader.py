@@ -35,7 +35,6 @@ import copy
 import importlib.util
 import os
 import re
-import types
 import typing
 from collections import Counter
 from collections.abc import Sequence
@@ -51,6 +50,7 @@ from .errors import TreeError, TreeLoadError, did_you_mean
 from .located_yaml import LocatedDict, LocatedList, Mark, to_plain
 from .registry import NodeKind, NodeSpec, Registry, default_registry
 from .spec import NodeMeta, ParamInfo
+from .values import check_value, describe, type_name
 
 ENV_TREE_PATH = "HARVEST_BT_TREE_PATH"
 
@@ -116,7 +116,7 @@ class _Sources:
         data = doc.value if isinstance(doc.value, LocatedDict) else None
         if data is None and doc.mark is not None:
             self.errors.append(doc.mark.error(
-                "", f"the top level must be a mapping with `trees` and/or `params`, got {_type_name(doc.value)}"))
+                "", f"the top level must be a mapping with `trees` and/or `params`, got {type_name(doc.value)}"))
         for key in data or ():
             if key not in _TOP_KEYS:
                 self.errors.append(data.key_marks[key].error(
@@ -144,12 +144,12 @@ class _Sources:
         items = data["include"]
         if not isinstance(items, LocatedList):
             self.errors.append(data.value_marks["include"].error(
-                "", f"`include` must be a list of file names, got {_describe(to_plain(items))}"))
+                "", f"`include` must be a list of file names, got {describe(to_plain(items))}"))
             return []
         out = []
         for item, mark in zip(items, items.item_marks):
             if not isinstance(item, str):
-                self.errors.append(mark.error("", f"an include must be a file name, got {_describe(to_plain(item))}"))
+                self.errors.append(mark.error("", f"an include must be a file name, got {describe(to_plain(item))}"))
                 continue
             inc_file = str(Path(file).parent / item)
             inc_path = Path(inc_file).resolve()
@@ -171,7 +171,7 @@ class _Sources:
             return {}
         if not isinstance(params, LocatedDict):
             self.errors.append(data.value_marks["params"].error(
-                "", f"`params` must be a mapping of name -> value, got {_describe(to_plain(params))}"))
+                "", f"`params` must be a mapping of name -> value, got {describe(to_plain(params))}"))
             return {}
         out = {}
         for key, value in params.items():
@@ -235,7 +235,7 @@ def _collect_trees(files: list[tuple[Path, str]], sources: _Sources, errors: lis
         entries = data["trees"]
         if not isinstance(entries, LocatedDict):
             errors.append(data.value_marks["trees"].error(
-                "", f"`trees` must be a mapping of tree name -> tree, got {_describe(to_plain(entries))}"))
+                "", f"`trees` must be a mapping of tree name -> tree, got {describe(to_plain(entries))}"))
             continue
         for name, body in entries.items():
             mark = entries.key_marks[name]
@@ -249,7 +249,7 @@ def _collect_trees(files: list[tuple[Path, str]], sources: _Sources, errors: lis
                 continue
             if not isinstance(body, LocatedDict):
                 errors.append(entries.value_marks[name].error(
-                    "", f"tree {name!r} must be a mapping with `root`, got {_describe(to_plain(body))}"))
+                    "", f"tree {name!r} must be a mapping with `root`, got {describe(to_plain(body))}"))
                 continue
             for key in body:
                 if key not in _TREE_KEYS:
@@ -258,127 +258,13 @@ def _collect_trees(files: list[tuple[Path, str]], sources: _Sources, errors: lis
             description = body.get("description", "")
             if not isinstance(description, str):
                 errors.append(body.value_marks["description"].error(
-                    "", f"`description` must be a string, got {_describe(to_plain(description))}"))
+                    "", f"`description` must be a string, got {describe(to_plain(description))}"))
                 description = ""
             if "root" not in body:
                 errors.append(mark.error("", f"tree {name!r} has no `root`"))
             trees[name] = _TreeDef(name, file, path, scope, mark, description, body.get("root"),
                                    body.value_marks.get("root"), len(trees))
     return trees
-
-
-# ---------------------------------------------------------------------------------------------
-# parameter values
-
-
-def _type_name(value: Any) -> str:
-    if value is None:
-        return "null"
-    if isinstance(value, dict):
-        return "mapping"
-    if isinstance(value, (list, tuple)):
-        return "list"
-    return type(value).__name__
-
-
-def _describe(value: Any) -> str:
-    """``str 'five'``, ``int 3``, ``null``: a value as quoted in messages."""
-    if value is None:
-        return "null"
-    text = repr(value)
-    return f"{_type_name(value)} {text if len(text) <= 40 else text[:37] + '...'}"
-
-
-def _options(data_type: Any) -> tuple[Any, ...] | None:
-    """The alternatives of a tuple of types or a union, else None."""
-    if isinstance(data_type, tuple):
-        return data_type
-    if typing.get_origin(data_type) in (typing.Union, types.UnionType):
-        return typing.get_args(data_type)
-    return None
-
-
-def _type_label(data_type: Any) -> str:
-    """``int``, ``int or float``, ``list of str``: a ParamInfo data_type as said in messages."""
-    options = _options(data_type)
-    if options is not None:
-        return " or ".join(_type_label(t) for t in options)
-    if data_type is Any:
-        return "any value"
-    if data_type is type(None):
-        return "null"
-    origin, args = typing.get_origin(data_type) or data_type, typing.get_args(data_type)
-    if origin is tuple and args and args[-1] is not Ellipsis:
-        return f"list of {len(args)} ({', '.join(_type_label(t) for t in args)})"
-    if origin in (list, tuple):
-        return f"list of {_type_label(args[0])}" if args else "list"
-    if origin is dict:
-        return "mapping"
-    return getattr(origin, "__name__", str(origin))
-
-
-def _coerce(value: Any, data_type: Any, strict: bool = False) -> tuple[bool, Any]:
-    """Whether ``value`` fits ``data_type``, and the value converted (int → float, list → tuple).
-
-    YAML typing is strict: an int parameter takes an int only (a bool is no int); a float takes an
-    int or a float. ``strict`` forbids the conversions (used to prefer exact matches in unions).
-    """
-    options = _options(data_type)
-    if options is not None:
-        for exact in (True, False):
-            for option in options:
-                ok, converted = _coerce(value, option, exact)
-                if ok:
-                    return True, converted
-        return False, value
-    if data_type is Any:
-        return True, value
-    if data_type is type(None):
-        return value is None, value
-    origin, args = typing.get_origin(data_type) or data_type, typing.get_args(data_type)
-    if origin is bool:
-        return isinstance(value, bool), value
-    if origin is int:
-        return isinstance(value, int) and not isinstance(value, bool), value
-    if origin is float:
-        if isinstance(value, int) and not isinstance(value, bool) and not strict:
-            return True, float(value)
-        return isinstance(value, float), value
-    if origin in (list, tuple):
-        if not isinstance(value, (list, tuple)) or (strict and not isinstance(value, origin)):
-            return False, value
-        if origin is tuple and args and args[-1] is not Ellipsis:   # tuple[int, str]: fixed length
-            if len(value) != len(args):
-                return False, value
-            item_types = list(args)
-        else:                                                        # list[X], tuple[X, ...], list
-            item_types = [args[0] if args else Any] * len(value)
-        items = []
-        for item, item_type in zip(value, item_types):
-            ok, converted = _coerce(item, item_type, strict)
-            if not ok:
-                return False, value
-            items.append(converted)
-        return True, origin(items)
-    if not isinstance(origin, type):
-        return True, value  # a typing construct the loader does not check (e.g. a Protocol)
-    return isinstance(value, origin), value
-
-
-def _check_value(info: ParamInfo, value: Any) -> tuple[str | None, Any]:
-    """A problem with ``value`` for ``info`` (the text after "parameter 'x' "), and the converted value."""
-    ok, value = _coerce(value, info.data_type)
-    if not ok:
-        return f"expects {_type_label(info.data_type)}, got {_describe(value)}", value
-    if info.choices is not None and value not in info.choices:
-        hint = did_you_mean(value, [c for c in info.choices if isinstance(c, str)]) if isinstance(value, str) else ""
-        return f"= {value!r} is not one of {', '.join(repr(c) for c in info.choices)}{hint}", value
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        if info.minimum is not None and value < info.minimum:
-            return f"= {value!r} is below the minimum {info.minimum!r}", value
-        if info.maximum is not None and value > info.maximum:
-            return f"= {value!r} is above the maximum {info.maximum!r}", value
-    return None, value
 
 
 # ---------------------------------------------------------------------------------------------
@@ -464,14 +350,14 @@ class _Planner:
             ((type_name, settings),) = raw.items()
             type_mark = raw.key_marks[type_name]
             if not isinstance(type_name, str):
-                self._error(type_mark, parent_path, f"a node type must be a name, got {_describe(type_name)}")
+                self._error(type_mark, parent_path, f"a node type must be a name, got {describe(type_name)}")
                 return None
             if settings is None:
                 return _Header(type_name, LocatedDict(type_mark), type_mark)
             if isinstance(settings, LocatedDict):
                 return _Header(type_name, settings, type_mark)
             self._error(raw.value_marks[type_name], parent_path,
-                        f"settings of {type_name!r} must be a mapping, got {_describe(to_plain(settings))}")
+                        f"settings of {type_name!r} must be a mapping, got {describe(to_plain(settings))}")
             return None
         if isinstance(raw, LocatedDict):
             got = f"a mapping with keys {', '.join(repr(k) for k in raw)}" if raw else "an empty mapping"
@@ -479,7 +365,7 @@ class _Planner:
             if isinstance(first, str) and raw[first] is None:
                 got += f" (are the settings indented under {first!r}?)"
         else:
-            got = _describe(to_plain(raw))
+            got = describe(to_plain(raw))
         self._error(mark, parent_path,
                     f"a node must be a type name or a single-key mapping {{Type: settings}}, got {got}")
         return None
@@ -503,7 +389,7 @@ class _Planner:
         if "name" in settings and not (isinstance(settings["name"], str) and settings["name"]
                                        and "/" not in settings["name"]):
             self._error(settings.value_marks["name"], path,
-                        f"`name` must be a non-empty string without '/', got {_describe(to_plain(settings['name']))}")
+                        f"`name` must be a non-empty string without '/', got {describe(to_plain(settings['name']))}")
         if header.type_name == SUBTREE:
             return self._subtree(header, path, scope, before)
         spec = self.registry.get(header.type_name)
@@ -539,7 +425,7 @@ class _Planner:
             ok, value = self._resolve(raw, mark, path, scope)
             if not ok:
                 continue
-            problem, value = _check_value(info, value)
+            problem, value = check_value(info, value)
             if problem is None:
                 out[key] = value
             else:
@@ -603,7 +489,7 @@ class _Planner:
                 return [], []
             if given is not None and not isinstance(given, LocatedList):
                 self._error(settings.value_marks["children"], path,
-                            f"`children` must be a list of nodes, got {_describe(to_plain(given))}")
+                            f"`children` must be a list of nodes, got {describe(to_plain(given))}")
                 return [], []
             raws = list(zip(given, given.item_marks)) if given is not None else []
             count_ok = len(raws) >= spec.min_children and (spec.max_children is None or len(raws) <= spec.max_children)
