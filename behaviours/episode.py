@@ -40,6 +40,24 @@ class EpisodeBudget(HarvestBehaviour):
 
 
 @register_leaf()
+class EndEpisode(HarvestBehaviour):
+    """Close the episode: SUCCESS, keeping the end reason a leaf gave (no candidates, budget spent) or
+    naming the failure that stopped the loop (e.g. a retract that could not be made)."""
+
+    READS = bbk.ports(bbk.FAILURE_REASON)
+    WRITES = bbk.ports(bbk.END_REASON)
+
+    def update(self) -> Status:
+        reason = self.read(bbk.END_REASON)
+        if reason is None:
+            failure = self.read(bbk.FAILURE_REASON)
+            reason = f"stopped: {failure}" if failure else "stopped"
+            self.write(bbk.END_REASON, reason)
+        self.feedback_message = reason
+        return Status.SUCCESS
+
+
+@register_leaf()
 class RecordAttempt(HarvestBehaviour):
     """Append the finished attempt to /episode/attempts: target, φ, selected point, tree outcome and reason,
     cycle time (from the start of detection to now: after the release for a success), and, where a

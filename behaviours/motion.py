@@ -137,12 +137,12 @@ class MoveHome(_MoveLeaf):
 
 @register_leaf()
 class Release(HarvestBehaviour):
-    """Open the gripper over the bin; SUCCESS once it is open and holds nothing."""
+    """Open the gripper over the bin, holding the arm still; SUCCESS once it is open and holds nothing."""
 
     PARAMS = {"max_ticks": ParamInfo(int, required=False, default_value=24, minimum=1,
                                      description="control periods to wait for the gripper to open")}
     WRITES = bbk.ports(bbk.FAILURE_REASON)
-    DRIVERS = ("gripper",)
+    DRIVERS = ("gripper", "motion")
 
     def initialise(self) -> None:
         self.drivers.gripper.set_opening(1.0)
@@ -152,6 +152,9 @@ class Release(HarvestBehaviour):
         gripper = self.drivers.gripper
         if gripper.opening() >= 0.9 and not gripper.is_holding():
             return Status.SUCCESS
+        result = self.drivers.motion.hold()
+        if result.failed:
+            return fail(self, f"Release: {result.reason}")
         self.waited += 1
         if self.waited >= self.params["max_ticks"]:
             return fail(self, "gripper did not open")

@@ -115,7 +115,9 @@ class Motion(Protocol):
 
     ``execute_action`` applies one action of a chunk over one control period (1/f s): target pose =
     current pose ⊕ action (DESIGN §3), gripper set to the action's opening. ``start_move``/``step``
-    run a move to a pose over several control periods. ``stop`` brings the arm to rest.
+    run a move to a pose over several control periods. ``hold`` keeps the arm where it is for one
+    control period (time passes: the gripper can open, a fruit can fall). ``stop`` brings the arm
+    to rest.
     """
 
     control_rate: float
@@ -131,6 +133,8 @@ class Motion(Protocol):
     def start_move(self, goal: np.ndarray) -> MotionStatus: ...
 
     def step(self) -> MotionStatus: ...
+
+    def hold(self) -> MotionStatus: ...
 
     def stop(self) -> None: ...
 

@@ -11,26 +11,28 @@ trees:
   harvest:
     description: "Algorithm 1: detect, schedule by eq. (8), approach with the ACT policy while holding the target through misses (abort after T_max), deliver; replan after every attempt"
     root:
-      FailureIsSuccess:
+      Selector:
         name: Harvest
-        child:
-          Repeat:
-            name: WhileFruitsRemain
-            num_success: -1
-            child:
-              Sequence:
-                name: Attempt
-                memory: true
-                children:
-                  - EpisodeBudget: {max_attempts: $max_attempts, max_duration: $max_duration}
-                  - MoveHome
-                  - Subtree: {tree: $select_tree, name: SelectTarget}
-                  - Selector:
-                      name: GraspOrRecover
-                      memory: true
-                      children:
-                        - Subtree: {tree: $approach_tree, name: Approach}
-                        - Subtree: {tree: recover, name: Recover}
+        memory: true
+        children:
+          - Repeat:
+              name: WhileFruitsRemain
+              num_success: -1
+              child:
+                Sequence:
+                  name: Attempt
+                  memory: true
+                  children:
+                    - EpisodeBudget: {max_attempts: $max_attempts, max_duration: $max_duration}
+                    - MoveHome
+                    - Subtree: {tree: $select_tree, name: SelectTarget}
+                    - Selector:
+                        name: GraspOrRecover
+                        memory: true
+                        children:
+                          - Subtree: {tree: $approach_tree, name: Approach}
+                          - Subtree: {tree: recover, name: Recover}
+          - EndEpisode
 
   perceive:
     description: "Detect (eq. 4) and build the candidate set (eq. 5-7)"
@@ -106,11 +108,11 @@ trees:
           - RecordAttempt: {outcome: success}
 
   recover:
-    description: "Step 3: retract and drop the attempt; the next attempt reschedules from scratch"
+    description: "Step 3: record the dropped attempt and retract; the next attempt reschedules from scratch"
     root:
       Sequence:
-        name: RetractAndDrop
+        name: RecordAndRetract
         memory: true
         children:
-          - Retract: {distance: $retract_distance}
           - RecordAttempt: {outcome: failure}
+          - Retract: {distance: $retract_distance}

@@ -183,6 +183,10 @@ class MockMotion:
         self._go(T_next)
         return RUNNING
 
+    def hold(self) -> MotionStatus:
+        self._go(self.ee_pose())
+        return DONE
+
     def stop(self) -> None:
         self._goal = None
         self.arm.stop()

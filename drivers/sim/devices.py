@@ -1,0 +1,212 @@
+"""The sim backends behind the driver interfaces, on one :class:`~.world.SimWorld`.
+
+Time is the world's simulated time: the arm advances physics when it is commanded (one servo
+period per setpoint, as a real controller would run), so nothing sleeps and a run goes as fast as
+the CPU allows. The detector is ground truth from the renderer, with optional pixel and confidence
+noise and seeded dropout, so the persistence steps are exercised as a learned detector would.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from harvest_bt.types import Detection, RGBDFrame
+
+from .groundtruth import ground_truth
+from .render import RenderOutput, SimRenderer
+from .world import SimWorld
+
+log = logging.getLogger("harvest_bt.sim")
+
+
+class SimClock:
+    """The world's simulated time."""
+
+    def __init__(self, world: SimWorld) -> None:
+        self.world = world
+
+    def now(self) -> float:
+        return self.world.time
+
+
+class SimArm:
+    """The arm adapter of the sim (the first implementation of the :class:`Arm` interface).
+
+    Each setpoint is held for one servo period (``servo_rate``), with the joint velocity implied by
+    consecutive setpoints as the servo's feed-forward, while physics steps.
+    """
+
+    def __init__(self, world: SimWorld, servo_rate: float = 120.0) -> None:
+        self.world, self.servo_rate = world, float(servo_rate)
+        self.joint_names = list(world.arm_joint_names)
+        self.substeps = max(1, int(round(1.0 / (self.servo_rate * world.timestep))))
+        if abs(self.substeps * world.timestep * self.servo_rate - 1.0) > 1e-6:
+            raise ValueError(f"servo_rate {servo_rate} Hz is not a whole number of physics steps of "
+                             f"{world.timestep} s")
+        self._last: np.ndarray | None = None
+        self.stopped = False
+
+    def joint_positions(self) -> np.ndarray:
+        return self.world.arm_q()
+
+    def joint_velocities(self) -> np.ndarray:
+        return self.world.arm_qd()
+
+    def command_joint_positions(self, q: np.ndarray) -> None:
+        q = np.asarray(q, float)
+        qd = None if self._last is None else (q - self._last) * self.servo_rate
+        self.world.set_arm_targets(q, qd)
+        self._last = q.copy()
+        self.world.step(self.substeps)
+        self.stopped = False
+
+    def stop(self) -> None:
+        """Hold the current position."""
+        q = self.world.arm_q()
+        self.world.set_arm_targets(q, np.zeros_like(q))
+        self._last = q
+        self.stopped = True
+
+
+class SimGripper:
+    """The gripper; it holds a fruit when both finger pads touch it and the fingers are not shut."""
+
+    def __init__(self, world: SimWorld, min_hold_opening: float = 0.05) -> None:
+        self.world, self.min_hold_opening = world, min_hold_opening
+
+    def set_opening(self, g: float) -> None:
+        self.world.set_gripper_opening(g)
+
+    def opening(self) -> float:
+        return self.world.gripper_opening()
+
+    def held_fruit(self) -> int | None:
+        """The fruit between the fingers, if any."""
+        if self.world.gripper_opening() < self.min_hold_opening:
+            return None
+        for fruit_id in self.world.fruit_ids:
+            if self.world.fruit_state(fruit_id).touching_fingers:
+                return fruit_id
+        return None
+
+    def is_holding(self) -> bool:
+        return self.held_fruit() is not None
+
+    def stop(self) -> None:
+        """Keep the current grip: a stop never drops a fruit."""
+
+
+class SimCamera:
+    """The wrist RGB-D camera; ``lost_frame_rate`` drops whole frames (seeded) as a USB camera can."""
+
+    def __init__(self, renderer: SimRenderer, lost_frame_rate: float = 0.0, seed: int = 0) -> None:
+        self.renderer, self.lost_frame_rate = renderer, lost_frame_rate
+        self.rng = np.random.default_rng(seed)
+        self.last: RenderOutput | None = None
+
+    def capture(self) -> RGBDFrame | None:
+        if self.lost_frame_rate > 0 and self.rng.random() < self.lost_frame_rate:
+            return None
+        self.last = self.renderer.render()
+        return self.last.to_frame()
+
+    def stop(self) -> None:
+        """The renderer is released with the world."""
+
+
+class SimGroundTruthDetector:
+    """Instance masks and annotated harvest points from the renderer, degraded like a detector.
+
+    ``pixel_noise``: std (px) added to each harvest point; ``confidence``: score of a fully visible
+    fruit, scaled down with occlusion (``confidence · (0.5 + 0.5·visible fraction)``) plus
+    ``confidence_noise``; ``dropout``: probability that a fruit is missed in a frame; fruits with
+    fewer than ``min_pixels`` visible pixels are not detected.
+    """
+
+    def __init__(self, world: SimWorld, camera: SimCamera, pixel_noise: float = 1.0, confidence: float = 0.95,
+                 confidence_noise: float = 0.02, dropout: float = 0.0, min_pixels: int = 150, seed: int = 0) -> None:
+        self.world, self.camera = world, camera
+        self.pixel_noise, self.confidence, self.confidence_noise = pixel_noise, confidence, confidence_noise
+        self.dropout, self.min_pixels = dropout, min_pixels
+        self.rng = np.random.default_rng(seed)
+
+    def detect(self, frame: RGBDFrame) -> list[Detection]:
+        rendered = self.camera.last
+        if rendered is None or rendered.stamp != frame.stamp:
+            raise RuntimeError("the ground-truth detector needs the frame the sim camera rendered last")
+        detections = []
+        for truth in ground_truth(self.world, rendered, min_pixels=self.min_pixels, use_sensor_depth=True):
+            if self.dropout > 0 and self.rng.random() < self.dropout:
+                continue
+            u = np.asarray(truth.harvest_point_px, float) + self.rng.normal(0.0, self.pixel_noise, 2)
+            c = self.confidence * (0.5 + 0.5 * truth.visible_fraction) + self.rng.normal(0.0, self.confidence_noise)
+            detections.append(Detection(mask=truth.visible_mask, u=u, confidence=float(np.clip(c, 0.0, 1.0)),
+                                        source_id=truth.fruit_id))
+        return detections
+
+
+class SimReferee:
+    """Scores an attempt from the world's ground truth by the paper's definitions (Section IV-B).
+
+    Success: the scheduled fruit went into the bin during the attempt. Approach success: the TCP came
+    within ``approach_distance`` of its surface. Failure reasons, most specific first: wrong fruit
+    (another fruit was taken; also an approach failure, as the paper counts it), knocked off (the
+    target left its magnet without being between the fingers), closed early/empty (the gripper shut
+    on nothing), else the tree's reason (target lost, IK failure, budget exceeded…).
+    """
+
+    def __init__(self, world: SimWorld, gripper: SimGripper, motion, approach_distance: float = 0.02) -> None:
+        self.world, self.gripper, self.motion, self.approach_distance = world, gripper, motion, approach_distance
+        self.target: int | None = None
+        self.min_distance = np.inf
+        self.knocked: set[int] = set()
+        self.grasped: set[int] = set()
+        self.closed_empty = False
+        self._attached: set[int] = set(world.fruits_attached())
+        self._binned_before: set[int] = set()
+
+    def begin_attempt(self, source_id: int | None) -> None:
+        self.target = source_id
+        self.min_distance = np.inf
+        self.knocked, self.grasped, self.closed_empty = set(), set(), False
+        self._attached = set(self.world.fruits_attached())
+        self._binned_before = set(self.world.fruits_in_bin())
+
+    def observe(self) -> None:
+        """After every control period: closest approach, detachments and their cause, empty closes."""
+        w = self.world
+        held = self.gripper.held_fruit()
+        if held is not None:
+            self.grasped.add(held)
+        attached = set(w.fruits_attached())
+        for fruit_id in self._attached - attached:
+            if fruit_id != held:
+                self.knocked.add(fruit_id)
+        self._attached = attached
+        if w.gripper_target() < 0.5 and w.gripper_opening() < 0.05 and held is None:
+            self.closed_empty = True
+        if self.target is not None:
+            tcp = self.motion.ee_pose()[:3, 3]
+            d = np.linalg.norm(tcp - w.fruit_centre(self.target)) - w.fruit_radius(self.target)
+            self.min_distance = min(self.min_distance, float(d))
+
+    def judge(self, tree_outcome: str, tree_reason: str | None) -> dict:
+        binned = set(self.world.fruits_in_bin()) - self._binned_before
+        success = self.target in binned
+        approach = bool(self.min_distance <= self.approach_distance)
+        verdict = {"success": bool(success), "approach": approach, "reason": None,
+                   "knocked_off": sorted(self.knocked), "min_distance_m": round(float(self.min_distance), 4)}
+        if success:
+            return verdict
+        others = (binned | self.grasped) - {self.target}
+        if others:
+            verdict.update(reason="wrong fruit", approach=False)
+        elif self.target in self.knocked:
+            verdict["reason"] = "knocked off"
+        elif self.closed_empty:
+            verdict["reason"] = "closed early/empty"
+        else:
+            verdict["reason"] = tree_reason or "unknown"
+        return verdict

@@ -1,0 +1,79 @@
+"""Builds the sim drivers of a profile (``backend: harvest_bt.drivers.sim.profile:build``).
+
+``config`` keys (all optional; see trees/profiles/sim.yaml): ``layout`` (a preset name; with a run
+seed and no layout, a layout is generated from the seed), ``timestep``, ``servo_rate``, ``camera``
+(:class:`~.render.CameraConfig` fields), ``detector`` (:class:`~.devices.SimGroundTruthDetector`
+options), ``lost_frame_rate``, ``policy`` (``type: demonstrator`` with its options), ``motion``
+(:class:`~harvest_bt.motion.executor.CartesianExecutor` options), ``bin_pose``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from typing import Any
+
+import numpy as np
+
+from harvest_bt.drivers.demonstrator import ScriptedDemonstrator
+from harvest_bt.method.transforms import pose_to_matrix, matrix_to_rotvec
+from harvest_bt.motion.config import ArmLimits, load_arm_config
+from harvest_bt.motion.executor import CartesianExecutor
+from harvest_bt.motion.kinematics import ArmKinematics
+from harvest_bt.runtime import Drivers
+
+from .devices import SimArm, SimCamera, SimClock, SimGripper, SimGroundTruthDetector, SimReferee
+from .layouts import generate_layout, list_layouts, preset
+from .render import CameraConfig, SimRenderer
+from .world import HOME_Q, SimWorld
+
+# TCP pointing down over the bin (tool z = −z_B), 20 cm above its rim.
+BIN_DROP_POSITION = (0.0, -0.45, 0.50)
+BIN_DROP_ROTATION = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+WORKSPACE = (np.array([-0.35, -0.75, 0.05]), np.array([1.05, 0.75, 1.15]))
+
+
+def _options(cls: type, given: dict[str, Any], what: str) -> dict[str, Any]:
+    names = {f.name for f in fields(cls)}
+    unknown = set(given) - names
+    if unknown:
+        raise ValueError(f"sim profile: unknown {what} option(s) {sorted(unknown)} (allowed: {sorted(names)})")
+    return dict(given)
+
+
+def select_layout(config: dict[str, Any], seed: int | None):
+    """The profile's preset, or a layout generated from ``seed`` when the profile names none."""
+    name = config.get("layout")
+    if name is None:
+        return generate_layout(0 if seed is None else seed)
+    if name not in list_layouts():
+        raise ValueError(f"sim profile: unknown layout {name!r} (presets: {', '.join(list_layouts())})")
+    return preset(name)
+
+
+def build(config: dict[str, Any], seed: int | None = None) -> Drivers:
+    """The MuJoCo canopy with the sim arm, gripper, camera, ground-truth detector and referee."""
+    noise_seed = 0 if seed is None else int(seed)
+    camera_config = CameraConfig(**_options(CameraConfig, dict(config.get("camera", {}), seed=noise_seed), "camera"))
+    world = SimWorld(select_layout(config, seed), timestep=float(config.get("timestep", 1.0 / 480.0)),
+                     camera=camera_config, seed=noise_seed)
+    arm = SimArm(world, servo_rate=float(config.get("servo_rate", 120.0)))
+    gripper = SimGripper(world)
+    renderer = SimRenderer(world, camera_config)
+    camera = SimCamera(renderer, lost_frame_rate=float(config.get("lost_frame_rate", 0.0)), seed=noise_seed + 1)
+    detector = SimGroundTruthDetector(world, camera, seed=noise_seed + 2, **config.get("detector", {}))
+    bin_pose = pose_to_matrix(np.asarray(config.get("bin_pose", BIN_DROP_POSITION), float),
+                              matrix_to_rotvec(BIN_DROP_ROTATION))
+    arm_config = load_arm_config()
+    kinematics = ArmKinematics.from_urdf(arm_config.urdf, arm_config.arm_joints)
+    motion = CartesianExecutor(kinematics, arm, gripper, ArmLimits.from_config(arm_config, kinematics),
+                               named_poses={"home": kinematics.fk(np.asarray(HOME_Q)), "bin": bin_pose},
+                               workspace=WORKSPACE, **config.get("motion", {}))
+    policy_config = dict(config.get("policy", {"type": "demonstrator"}))
+    kind = policy_config.pop("type", "demonstrator")
+    if kind != "demonstrator":
+        raise ValueError(f"sim profile: unknown policy type {kind!r} (available: demonstrator)")
+    policy = ScriptedDemonstrator(control_rate=motion.control_rate, seed=noise_seed + 3, **policy_config)
+    referee = SimReferee(world, gripper, motion)
+    motion.step_observers.append(referee.observe)
+    return Drivers(clock=SimClock(world), camera=camera, arm=arm, gripper=gripper, detector=detector,
+                   policy=policy, motion=motion, referee=referee, extras={"world": world, "renderer": renderer})

@@ -1,0 +1,167 @@
+"""Forward kinematics, Jacobian and IK of the arm, from its URDF through Pinocchio (DESIGN §3, eq. 6).
+
+The URDF also carries the gripper fingers; they do not move the TCP or the camera, so the model is
+reduced to the arm joints (fingers locked at their neutral position). One :class:`pinocchio.Data` is
+allocated per instance and reused by every call, which keeps a warm-started IK in the tens of µs —
+and makes an instance not thread-safe (give each thread its own).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg.lapack import dposv
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Outcome of :meth:`ArmKinematics.ik`: the last iterate and its remaining error to the goal.
+
+    ``pos_error`` is the TCP position error (m), ``rot_error`` the angle of the remaining rotation
+    (rad); ``success`` is both within tolerance. ``q`` always lies within the joint limits.
+    """
+
+    q: np.ndarray
+    success: bool
+    pos_error: float
+    rot_error: float
+    iterations: int
+
+
+class ArmKinematics:
+    """Kinematics of the arm joints, with the TCP frame E and the camera frame C (OpenCV convention)."""
+
+    def __init__(self, model: pin.Model, tcp_frame: str = "tcp", camera_frame: str = "camera_optical") -> None:
+        """Wrap a Pinocchio model whose joints are exactly the arm joints (1 DOF each, revolute or prismatic)."""
+        if model.nq != model.nv or model.nq != model.njoints - 1:
+            raise ValueError(f"every joint of the model must have one DOF (nq={model.nq}, nv={model.nv}, "
+                             f"joints={model.njoints - 1})")
+        for frame in (tcp_frame, camera_frame):
+            if not model.existFrame(frame):
+                raise ValueError(f"the URDF has no frame {frame!r}")
+        self.model = model
+        self.data = model.createData()
+        self.joint_names: list[str] = list(model.names)[1:]
+        self.nq: int = model.nq
+        self.lower: np.ndarray = model.lowerPositionLimit.copy()
+        self.upper: np.ndarray = model.upperPositionLimit.copy()
+        self.velocity_limits: np.ndarray = model.velocityLimit.copy()
+        self._tcp = model.getFrameId(tcp_frame)
+        self._camera = model.getFrameId(camera_frame)
+        tcp, cam = model.frames[self._tcp], model.frames[self._camera]
+        if tcp.parentJoint != cam.parentJoint:
+            raise ValueError(f"frames {tcp_frame!r} and {camera_frame!r} are not on the same link: no constant hand-eye")
+        self._T_EC = (tcp.placement.inverse() * cam.placement).homogeneous
+        self._eye = np.eye(self.nq)
+        self._zero = np.zeros(self.nq)
+
+    @classmethod
+    def from_urdf(cls, urdf_path: str | Path, arm_joints: list[str], tcp_frame: str = "tcp",
+                  camera_frame: str = "camera_optical") -> ArmKinematics:
+        """Build from a URDF, keeping ``arm_joints`` (in URDF order) and locking every other joint at neutral."""
+        full = pin.buildModelFromUrdf(str(urdf_path))
+        names = list(full.names)[1:]
+        missing = [j for j in arm_joints if j not in names]
+        if missing:
+            raise ValueError(f"{urdf_path}: no joint(s) {missing} (has {names})")
+        kept = [j for j in names if j in arm_joints]
+        if kept != list(arm_joints):
+            raise ValueError(f"{urdf_path}: arm_joints {list(arm_joints)} are not in URDF order {kept}")
+        lock = [full.getJointId(j) for j in names if j not in arm_joints]
+        model = pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
+        return cls(model, tcp_frame, camera_frame)
+
+    @property
+    def hand_eye(self) -> np.ndarray:
+        """T_EC: the camera frame C in the TCP frame E (4×4), constant."""
+        return self._T_EC.copy()
+
+    def _placement(self, q: np.ndarray, frame: int) -> pin.SE3:
+        pin.forwardKinematics(self.model, self.data, q)
+        return pin.updateFramePlacement(self.model, self.data, frame)
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        """T_BE(q): the TCP pose in the base frame (4×4)."""
+        return self._placement(np.asarray(q, dtype=float), self._tcp).homogeneous
+
+    def camera_pose(self, q: np.ndarray) -> np.ndarray:
+        """T_BC(q) = T_BE(q) · T_EC: the camera pose in the base frame (4×4), eq. (6)."""
+        return self._placement(np.asarray(q, dtype=float), self._camera).homogeneous
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """6×n Jacobian of the TCP, rows [v; ω]: TCP-origin velocity and angular velocity, both in base axes.
+
+        This is Pinocchio's LOCAL_WORLD_ALIGNED convention, the one of the action (Δp and Δr in B):
+        for a small dq, Δp ≈ J[:3] dq and Δr ≈ J[3:] dq.
+        """
+        return pin.computeFrameJacobian(self.model, self.data, np.asarray(q, dtype=float), self._tcp,
+                                        pin.LOCAL_WORLD_ALIGNED)
+
+    def joint_motion(self, q: np.ndarray, twist: np.ndarray, twist_dot: np.ndarray,
+                     damping: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+        """Joint velocity and acceleration that move the TCP with ``twist`` = [v; ω] and its derivative
+        ``twist_dot`` = [a; α] (base axes, as :meth:`jacobian`; a is the classical acceleration p̈).
+
+        qd = J⁺ twist and qdd = J⁺ (twist_dot − J̇ qd), with J⁺ = Jᵀ (J Jᵀ + λI)⁻¹ (damped least
+        squares: bounded near singularities); J̇ qd is the TCP's acceleration at qdd = 0.
+        """
+        if damping <= 0:
+            raise ValueError(f"damping must be positive, got {damping}")
+        J = self.jacobian(q)
+        A = J @ J.T + damping * self._eye
+        _, x, info = dposv(A, np.asarray(twist, dtype=float))
+        if info:
+            raise np.linalg.LinAlgError(f"J Jᵀ + λI is not positive definite at q={q}")
+        qd = J.T @ x
+        pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float), qd, self._zero)
+        drift = pin.getFrameClassicalAcceleration(self.model, self.data, self._tcp, pin.LOCAL_WORLD_ALIGNED).vector
+        _, x, _ = dposv(A, np.asarray(twist_dot, dtype=float) - drift)
+        return qd, J.T @ x
+
+    def ik(self, T_goal: np.ndarray, q_seed: np.ndarray, max_iter: int = 50, tol_pos: float = 1e-4,
+           tol_rot: float = 1e-3, damping: float = 1e-4, step_limit: float = 0.2) -> IKResult:
+        """TCP pose ``T_goal`` (4×4, base frame) → joint positions, by damped least squares from ``q_seed``.
+
+        The error is e = log6(T(q)⁻¹ T_goal), the twist from the current TCP pose to the goal in the
+        TCP frame. Each iteration solves J_e dq = e with J_e = Jlog6 · J_local (the exact derivative of
+        e, so convergence is quadratic near the solution) in damped form dq = J_eᵀ (J_e J_eᵀ + λI)⁻¹ e,
+        scales dq so no joint moves more than ``step_limit`` rad, and clamps the iterate into the joint
+        limits. The arm has 6 DOF for a 6-D task, so there is no null space to spend on limit
+        avoidance: clamping is the whole limit treatment, and a goal that needs a joint past its limit
+        ends with ``success`` False. Never raises for an unreachable goal.
+        """
+        if damping <= 0:
+            raise ValueError(f"damping must be positive, got {damping}")
+        model, data, frame = self.model, self.data, self._tcp
+        goal = pin.SE3(np.asarray(T_goal, dtype=float))
+        goal_p = goal.translation
+        q = np.minimum(np.maximum(np.asarray(q_seed, dtype=float), self.lower), self.upper)
+        damp = damping * self._eye
+        pos_err = rot_err = math.inf
+        for it in range(max_iter + 1):
+            pin.forwardKinematics(model, data, q)
+            current = pin.updateFramePlacement(model, data, frame)
+            d = goal_p - current.translation
+            pos_err = math.sqrt(d @ d)
+            to_goal = current.actInv(goal)
+            err = pin.log6(to_goal).vector
+            rot_err = math.sqrt(err[3:] @ err[3:])
+            if (pos_err <= tol_pos and rot_err <= tol_rot) or it == max_iter:
+                break
+            J = pin.Jlog6(to_goal.inverse()) @ pin.computeFrameJacobian(model, data, q, frame, pin.LOCAL)
+            _, x, info = dposv(J @ J.T + damp, err)  # LAPACK Cholesky solve: 1 µs vs 5 for np.linalg.solve
+            if info:
+                break
+            dq = J.T @ x
+            biggest = np.abs(dq).max()
+            if biggest > step_limit:
+                dq *= step_limit / biggest
+            q += dq
+            np.maximum(q, self.lower, out=q)
+            np.minimum(q, self.upper, out=q)
+        return IKResult(q=q, success=pos_err <= tol_pos and rot_err <= tol_rot, pos_error=pos_err,
+                        rot_error=rot_err, iterations=it)

@@ -1,0 +1,12 @@
+description: "MuJoCo simulated canopy: the harvest arm with a wrist RGB-D camera (D405-like, 640x480), an artificial citrus tree with sprung leaves and magnet-held oranges, a bin; ground-truth detector with noise and dropout; the scripted demonstrator as the policy."
+backend: harvest_bt.drivers.sim.profile:build
+params: {}                  # the paper's k = 50, 12 Hz, 10 s attempt budget (trees/params.yaml)
+config:
+  layout: moderate          # a preset (sparse, moderate, dense, clustered); omit it to generate one from --seed
+  timestep: 0.0020833333333333333   # 1/480 s: 4 physics steps per servo period
+  servo_rate: 120.0         # Hz, Ruckig-smoothed joint setpoints
+  camera: {width: 640, height: 480, fx: 386.0, fy: 386.0, cx: 320.0, cy: 240.0, near: 0.07, far: 1.5,
+           depth_noise: 0.001, edge_holes: 2}
+  detector: {pixel_noise: 1.0, confidence: 0.95, confidence_noise: 0.02, dropout: 0.05, min_pixels: 150}
+  lost_frame_rate: 0.0
+  policy: {type: demonstrator, speed: 0.08, noise: 0.0}
