@@ -53,11 +53,12 @@ class ExecuteChunk(_MotionLeaf):
 
 
 class _MoveLeaf(_MotionLeaf):
-    """Runs through a list of waypoints (poses), one move at a time, one control period per tick."""
+    """Runs through a list of waypoints (pose, path), one move at a time, one control period per tick;
+    path "line" is a straight line, "joint" a joint-space move (see the Motion interface)."""
 
     WRITES = bbk.ports(bbk.FAILURE_REASON)
 
-    def waypoints(self) -> list[np.ndarray]:
+    def waypoints(self) -> list[tuple[np.ndarray, str]]:
         raise NotImplementedError
 
     def initialise(self) -> None:
@@ -67,7 +68,7 @@ class _MoveLeaf(_MotionLeaf):
     def update(self) -> Status:
         while self.pending:
             if not self.started:
-                result = self.drivers.motion.start_move(self.pending[0])
+                result = self.drivers.motion.start_move(*self.pending[0])
                 self.started = True
             else:
                 result = self.drivers.motion.step()
@@ -100,11 +101,11 @@ class Retract(_MoveLeaf):
         "to_home": ParamInfo(bool, required=False, default_value=True, description="finish at the home pose"),
     }
 
-    def waypoints(self) -> list[np.ndarray]:
+    def waypoints(self) -> list[tuple[np.ndarray, str]]:
         motion = self.drivers.motion
-        points = [_along_tool_axis(motion.ee_pose(), -self.params["distance"])]
+        points = [(_along_tool_axis(motion.ee_pose(), -self.params["distance"]), "line")]
         if self.params["to_home"]:
-            points.append(motion.named_pose("home"))
+            points.append((motion.named_pose("home"), "joint"))
         return points
 
 
@@ -115,24 +116,24 @@ class BackOff(_MoveLeaf):
     PARAMS = {"distance": ParamInfo(float, required=False, default_value=0.08, minimum=0.0, maximum=0.5,
                                     description="back-off along the tool axis (m)")}
 
-    def waypoints(self) -> list[np.ndarray]:
-        return [_along_tool_axis(self.drivers.motion.ee_pose(), -self.params["distance"])]
+    def waypoints(self) -> list[tuple[np.ndarray, str]]:
+        return [(_along_tool_axis(self.drivers.motion.ee_pose(), -self.params["distance"]), "line")]
 
 
 @register_leaf()
 class MoveToBin(_MoveLeaf):
     """Carry the fruit to the drop pose above the collection bin."""
 
-    def waypoints(self) -> list[np.ndarray]:
-        return [self.drivers.motion.named_pose("bin")]
+    def waypoints(self) -> list[tuple[np.ndarray, str]]:
+        return [(self.drivers.motion.named_pose("bin"), "joint")]
 
 
 @register_leaf()
 class MoveHome(_MoveLeaf):
     """Go to the observation (home) pose, from which each attempt scans the canopy."""
 
-    def waypoints(self) -> list[np.ndarray]:
-        return [self.drivers.motion.named_pose("home")]
+    def waypoints(self) -> list[tuple[np.ndarray, str]]:
+        return [(self.drivers.motion.named_pose("home"), "joint")]
 
 
 @register_leaf()

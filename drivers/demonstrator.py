@@ -18,7 +18,7 @@ import numpy as np
 from harvest_bt.method.scheduling import pregrasp_position
 from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
 
-UP = np.array([0.0, 0.0, 1.0])
+DOWN = np.array([0.0, 0.0, -1.0])
 
 
 def approach_axis(P: np.ndarray) -> np.ndarray:
@@ -29,9 +29,10 @@ def approach_axis(P: np.ndarray) -> np.ndarray:
 
 
 def grasp_orientation(axis: np.ndarray) -> np.ndarray:
-    """R_BE with the tool z along ``axis`` and x up, so the fingers (±y_E) open horizontally."""
+    """R_BE with the tool z along ``axis`` and x down, so the fingers (±y_E) open horizontally and the
+    wrist camera (mounted on the −x_E side of the hand) looks from above the gripper, image upright."""
     z = axis / np.linalg.norm(axis)
-    x = UP - z * (UP @ z)
+    x = DOWN - z * (DOWN @ z)
     x /= np.linalg.norm(x)
     return np.column_stack([x, np.cross(z, x), z])
 

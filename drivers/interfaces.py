@@ -115,7 +115,8 @@ class Motion(Protocol):
 
     ``execute_action`` applies one action of a chunk over one control period (1/f s): target pose =
     current pose ⊕ action (DESIGN §3), gripper set to the action's opening. ``start_move``/``step``
-    run a move to a pose over several control periods. ``hold`` keeps the arm where it is for one
+    run a move to a pose over several control periods, along a straight line (``path="line"``:
+    retract, back off) or in joint space (``path="joint"``: home, the bin). ``hold`` keeps the arm where it is for one
     control period (time passes: the gripper can open, a fruit can fall). ``stop`` brings the arm
     to rest.
     """
@@ -130,7 +131,7 @@ class Motion(Protocol):
 
     def execute_action(self, action: np.ndarray) -> MotionStatus: ...
 
-    def start_move(self, goal: np.ndarray) -> MotionStatus: ...
+    def start_move(self, goal: np.ndarray, path: str = "line") -> MotionStatus: ...
 
     def step(self) -> MotionStatus: ...
 

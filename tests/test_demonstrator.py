@@ -30,7 +30,7 @@ def test_grasp_orientation_points_the_tool_along_the_axis_with_fingers_horizonta
     axis = approach_axis(np.array([0.6, 0.3, 0.5]))
     R = grasp_orientation(axis)
     assert np.allclose(R[:, 2], axis) and abs(R[2, 1]) < 1e-12 and np.allclose(R.T @ R, np.eye(3))
-    assert np.allclose(grasp_orientation(np.array([1.0, 0, 0])), [[0, 0, 1], [0, -1, 0], [1, 0, 0]])
+    assert np.allclose(grasp_orientation(np.array([1.0, 0, 0])), [[0, 0, 1], [0, 1, 0], [-1, 0, 0]])
 
 
 def test_it_passes_the_pregrasp_comes_in_on_the_axis_and_closes_at_the_fruit_body():

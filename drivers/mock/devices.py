@@ -161,7 +161,8 @@ class MockMotion:
         self.gripper.set_opening(action[6])
         return DONE
 
-    def start_move(self, goal: np.ndarray) -> MotionStatus:
+    def start_move(self, goal: np.ndarray, path: str = "line") -> MotionStatus:
+        """Both paths are straight lines for the Cartesian mock arm."""
         if not self._reachable(goal[:3, 3]):
             return MotionStatus("failed", f"IK failure: {np.round(goal[:3, 3], 3).tolist()} is outside the workspace")
         self._goal = goal

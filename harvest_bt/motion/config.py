@@ -63,7 +63,10 @@ class ArmLimits:
 
 
 def load_arm_config(path: str | Path | None = None) -> ArmConfig:
-    """Read and validate ``arm.yaml`` (default: the shipped one); a bad value raises ValueError naming file and key."""
+    """Read and validate ``arm.yaml`` (default: the shipped one).
+
+    A missing or bad value raises ValueError naming the file and the key.
+    """
     path = Path(path) if path is not None else default_arm_yaml()
     try:
         data = yaml.safe_load(path.read_text())
@@ -97,7 +100,8 @@ def load_arm_config(path: str | Path | None = None) -> ArmConfig:
         raise bad("gripper_joint", "must be a joint name that is not an arm joint")
 
     opening = need("gripper_max_opening")
-    if isinstance(opening, bool) or not isinstance(opening, (int, float)) or not math.isfinite(opening) or opening <= 0:
+    if (isinstance(opening, bool) or not isinstance(opening, (int, float)) or not math.isfinite(opening)
+            or opening <= 0):
         raise bad("gripper_max_opening", "must be a positive number (m)")
 
     def per_joint(key: str) -> np.ndarray:

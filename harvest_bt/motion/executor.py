@@ -14,6 +14,12 @@ under our control (``stop()``), ends a move at the move's goal, and is re-read f
 joints when they disagree with the last setpoint by more than ``resync_tolerance`` (the arm was moved
 by someone else, e.g. a sim reset).
 
+Moves. ``start_move`` samples the straight line (linear position, slerp orientation, smooth speed
+ramps) once per control period and solves IK for every sample before anything moves: an unreachable
+goal or a line that leaves the arm's reach or joint limits fails up front, and a line that would need
+joint speeds beyond the limits (near a singularity) is slowed down as a whole. ``step()`` then streams
+one planned period per call; the last call streams on until Ruckig has settled at the goal.
+
 Streaming velocity. Each joint target is given a target velocity and a minimum duration of one control
 period, so a stream of targets flows instead of stopping at every one. For actions the velocity is the
 change of joint targets × f (the policy's future is unknown). For moves, whose path is known, the
@@ -27,8 +33,10 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections import deque
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -45,7 +53,7 @@ def _fmt(p: np.ndarray) -> list[float]:
     return np.round(np.asarray(p, dtype=float), 3).tolist()
 
 
-class _Move:
+class _Line:
     """A straight-line Cartesian move: position linear, orientation slerp (geodesic), sampled per period.
 
     The path parameter s ∈ [0, 1] follows a speed profile that ramps up smoothly over ``ramp_time`` to
@@ -60,12 +68,12 @@ class _Move:
                  period: float) -> None:
         self.p0, self.dp = start[:3, 3].copy(), goal[:3, 3] - start[:3, 3]
         self.R0, self.dr = start[:3, :3].copy(), matrix_to_rotvec(start[:3, :3].T @ goal[:3, :3])
-        self.goal, self.k, self.period = goal.copy(), 0, period
+        self.goal, self.period = goal.copy(), period
         self.twist_per_s = np.concatenate([self.dp, self.R0 @ self.dr])  # d(pose)/ds, base axes
         distance, angle = math.sqrt(self.dp @ self.dp), math.sqrt(self.dr @ self.dr)
         cruise = min(speed / distance if distance > 0 else math.inf, rot_speed / angle if angle > 0 else math.inf)
         if math.isinf(cruise):  # already there: one period holding the goal
-            self.n, self.ramp, self.cruise, self.duration, self.dt = 1, 0.0, 0.0, 0.0, 0.0
+            self.n, self.ramp, self.cruise, self.duration, self.dt = 1, 0.0, 0.0, 0.0, period
             return
         accel = cruise / ramp_time  # mean acceleration of a ramp
         if cruise * ramp_time >= 1.0:  # too short to reach cruise speed: ramp up, then straight down
@@ -81,25 +89,33 @@ class _Move:
         c, w = self.cruise, math.pi / self.ramp
         return 0.5 * c * (t - math.sin(w * t) / w), 0.5 * c * (1.0 - math.cos(w * t)), 0.5 * c * w * math.sin(w * t)
 
-    def next(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-        """The pose at the end of the next control period, the TCP twist [v; ω] and its derivative there
-        (base axes), and whether it is the last."""
-        self.k += 1
-        if self.k >= self.n:
-            return self.goal, np.zeros(6), np.zeros(6), True
-        t = self.k * self.dt
-        if t < self.ramp:
-            s, s_dot, s_ddot = self._ramp(t)
-        elif t <= self.duration - self.ramp:
-            s, s_dot, s_ddot = 0.5 * self.cruise * self.ramp + self.cruise * (t - self.ramp), self.cruise, 0.0
-        else:
-            s, s_dot, s_ddot = self._ramp(self.duration - t)
-            s, s_ddot = 1.0 - s, -s_ddot
-        T = np.eye(4)
-        T[:3, :3] = self.R0 @ rotvec_to_matrix(s * self.dr)
-        T[:3, 3] = self.p0 + s * self.dp
+    def samples(self) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """For each of the ``n`` control periods: the pose at its end, and the TCP twist [v; ω] and its
+        derivative there (base axes). The last sample is the goal, at rest."""
         scale = self.dt / self.period  # profile time per real time
-        return T, (s_dot * scale) * self.twist_per_s, (s_ddot * scale * scale) * self.twist_per_s, False
+        for k in range(1, self.n):
+            t = k * self.dt
+            if t < self.ramp:
+                s, s_dot, s_ddot = self._ramp(t)
+            elif t <= self.duration - self.ramp:
+                s, s_dot, s_ddot = 0.5 * self.cruise * self.ramp + self.cruise * (t - self.ramp), self.cruise, 0.0
+            else:
+                s, s_dot, s_ddot = self._ramp(self.duration - t)
+                s, s_ddot = 1.0 - s, -s_ddot
+            T = np.eye(4)
+            T[:3, :3] = self.R0 @ rotvec_to_matrix(s * self.dr)
+            T[:3, 3] = self.p0 + s * self.dp
+            yield T, (s_dot * scale) * self.twist_per_s, (s_ddot * scale * scale) * self.twist_per_s
+        yield self.goal, np.zeros(6), np.zeros(6)
+
+
+class _Waypoint(NamedTuple):
+    """One control period of a planned move: the TCP pose and the joint state to be at when it ends."""
+
+    T: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
 
 
 class CartesianExecutor:
@@ -107,6 +123,7 @@ class CartesianExecutor:
 
     def __init__(self, kinematics: ArmKinematics, arm: Arm, gripper: Gripper, limits: ArmLimits, *,
                  named_poses: Mapping[str, np.ndarray], workspace: tuple[np.ndarray, np.ndarray],
+                 named_configurations: Mapping[str, np.ndarray] | None = None,
                  control_rate: float = 12.0, max_step_translation: float = 0.02, max_step_rotation: float = 0.15,
                  move_speed: float = 0.25, move_rot_speed: float = 1.0, move_ramp_time: float = 0.25,
                  resync_tolerance: float = 0.1) -> None:
@@ -115,6 +132,8 @@ class CartesianExecutor:
         ``workspace`` is an axis-aligned box (lower, upper corners, base frame) for the TCP: action
         targets are clamped into it, move goals outside it fail. Speeds are m/s and rad/s, steps m
         and rad per action; moves ramp up to speed (and down) over ``move_ramp_time`` s.
+        ``named_configurations`` are joint configurations whose poses are named too (e.g. "home"):
+        a joint-space move to such a pose goes to that configuration, not to whatever IK finds.
         """
         positive = dict(control_rate=control_rate, max_step_translation=max_step_translation,
                         max_step_rotation=max_step_rotation, move_speed=move_speed, move_rot_speed=move_rot_speed,
@@ -136,6 +155,9 @@ class CartesianExecutor:
         self.move_speed, self.move_rot_speed, self.move_ramp_time = move_speed, move_rot_speed, move_ramp_time
         self.resync_tolerance = resync_tolerance
         self._named = {name: np.asarray(T, dtype=float).reshape(4, 4).copy() for name, T in named_poses.items()}
+        self._named_q = {name: np.asarray(q, dtype=float).copy() for name, q in (named_configurations or {}).items()}
+        self._named.update({name: kinematics.fk(q) for name, q in self._named_q.items()})
+        self._joint_goal: np.ndarray | None = None  # the configuration of a joint-space move in progress
         self.step_observers: list[Callable[[], None]] = []
         # One control period in whole servo periods (the period actually run is servo_steps / servo_rate).
         self.servo_steps = max(1, round(arm.servo_rate / self.control_rate))
@@ -144,7 +166,10 @@ class CartesianExecutor:
         self.last_command: np.ndarray | None = None
         self._q_target: np.ndarray | None = None  # last joint target (the IK seed)
         self._ref: np.ndarray | None = None  # last commanded target pose (the action reference)
-        self._move: _Move | None = None
+        self._plan: deque[_Waypoint] = deque()  # the rest of the current move
+        # Seeds for telling an unreachable goal from a straight line that cannot get there (failures only).
+        self._restart_seeds = np.random.default_rng(0).uniform(kinematics.lower, kinematics.upper,
+                                                               (48, kinematics.nq))
         self.ik_time_s = 0.0
         self.ik_calls = 0
         self.ik_iterations = 0
@@ -152,7 +177,10 @@ class CartesianExecutor:
     @classmethod
     def from_config(cls, arm: Arm, gripper: Gripper, arm_yaml: str | Path | None = None,
                     **kwargs) -> CartesianExecutor:
-        """Kinematics and limits from ``arm.yaml`` (default: the shipped one) and its URDF; ``kwargs`` as ``__init__``."""
+        """Kinematics and limits from ``arm.yaml`` (default: the shipped one) and its URDF.
+
+        ``kwargs`` are those of ``__init__`` (``named_poses`` and ``workspace`` are required).
+        """
         config = load_arm_config(arm_yaml)
         kinematics = ArmKinematics.from_urdf(config.urdf, config.arm_joints)
         return cls(kinematics, arm, gripper, ArmLimits.from_config(config, kinematics), **kwargs)
@@ -182,7 +210,7 @@ class CartesianExecutor:
         """Forget the stream and restart, at rest, from the measured joints (call after the arm was moved
         behind the executor's back, e.g. a sim reset; ``execute_action``/``start_move`` also do it on
         their own when the measured joints are more than ``resync_tolerance`` from the last setpoint)."""
-        self._move = None
+        self._plan.clear()
         self._smoother.reset(np.asarray(self.arm.joint_positions(), dtype=float))
         self.last_command = self._smoother.position.copy()
         self._rest_here()
@@ -200,9 +228,9 @@ class CartesianExecutor:
 
     # -- servo streaming ---------------------------------------------------------------------------------
 
-    def _ik(self, T: np.ndarray) -> IKResult:
+    def _ik(self, T: np.ndarray, seed: np.ndarray) -> IKResult:
         t0 = time.perf_counter()
-        result = self.kinematics.ik(T, self._q_target)
+        result = self.kinematics.ik(T, seed)
         self.ik_time_s += time.perf_counter() - t0
         self.ik_calls += 1
         self.ik_iterations += result.iterations
@@ -235,12 +263,13 @@ class CartesianExecutor:
         """Apply one action [Δp, Δr, g] (DESIGN §3) over one control period; no motion when it fails.
 
         Δp and Δr are clamped to the per-action steps, the target position into the workspace; a move in
-        progress is abandoned (the stream continues from its last waypoint).
+        progress is abandoned (the stream continues from its last waypoint reached).
         """
         a = np.asarray(action, dtype=float)
         if a.shape != (7,) or not np.all(np.isfinite(a)):
             return MotionStatus("failed", f"rejected action {action!r}: not 7 finite numbers")
-        self._move = None
+        self._plan.clear()
+        self._joint_goal = None
         self._sync()
         a = a.copy()
         for part, limit in ((slice(0, 3), self.max_step_translation), (slice(3, 6), self.max_step_rotation)):
@@ -249,7 +278,7 @@ class CartesianExecutor:
                 a[part] *= limit / norm
         T = apply_action(self._ref, a)
         np.clip(T[:3, 3], *self.workspace, out=T[:3, 3])
-        result = self._ik(T)
+        result = self._ik(T, self._q_target)
         if not result.success:
             return MotionStatus("failed", f"IK failure: no joint solution for the TCP at {_fmt(T[:3, 3])} "
                                           f"(left {result.pos_error:.4f} m, {result.rot_error:.4f} rad)")
@@ -258,9 +287,19 @@ class CartesianExecutor:
         self.gripper.set_opening(min(max(float(a[6]), 0.0), 1.0))
         return DONE
 
-    def start_move(self, goal: np.ndarray) -> MotionStatus:
-        """Plan a straight-line move from the current (commanded) pose to ``goal``; ``step()`` runs it."""
-        self._move = None
+    def start_move(self, goal: np.ndarray, path: str = "line") -> MotionStatus:
+        """Plan a move from the current (commanded) pose to ``goal``; ``step()`` runs it.
+
+        ``path="joint"`` goes there in joint space (Ruckig from the current joints to the goal's
+        configuration: the named one if ``goal`` is a named configuration's pose, else IK warm-started
+        from the current joints): the way to travel between distant poses (home, the bin) without
+        crossing a singularity. ``path="line"`` (default) is a straight line: the whole line is solved up front (IK of every waypoint, warm-started along the line), so a
+        goal outside the workspace or the arm's reach, or a line that runs into a joint limit on the
+        way, fails here, before any motion. Where the line would need joint velocities or
+        accelerations beyond 90 % of the limits (near a singularity), the whole move is slowed down
+        until it does not: Ruckig can then follow it exactly, so the TCP stays on the line.
+        """
+        self._plan.clear()
         goal = np.asarray(goal, dtype=float)
         if goal.shape != (4, 4) or not np.all(np.isfinite(goal)) or not np.allclose(
                 goal[:3, :3].T @ goal[:3, :3], np.eye(3), atol=1e-6):
@@ -268,34 +307,93 @@ class CartesianExecutor:
         p = goal[:3, 3]
         if np.any(p < self.workspace[0]) or np.any(p > self.workspace[1]):
             return MotionStatus("failed", f"IK failure: {_fmt(p)} is outside the workspace")
+        if path not in ("line", "joint"):
+            return MotionStatus("failed", f"rejected move: unknown path {path!r} (line, joint)")
         self._sync()
-        if not self.kinematics.ik(goal, self._q_target, max_iter=200).success:
-            return MotionStatus("failed", f"IK failure: goal {_fmt(p)} is out of reach")
-        self._move = _Move(self._ref, goal, self.move_speed, self.move_rot_speed, self.move_ramp_time, self._period)
+        self._joint_goal = None
+        if path == "joint":
+            return self._start_joint_move(goal)
+        slowdown = 1.0
+        for _ in range(4):
+            plan = self._plan_line(goal, slowdown)
+            if isinstance(plan, MotionStatus):
+                return plan
+            qd = np.max([np.abs(w.qd) for w in plan], axis=0) / (0.9 * self.limits.max_velocity)
+            qdd = np.max([np.abs(w.qdd) for w in plan], axis=0) / (0.9 * self.limits.max_acceleration)
+            excess = max(float(qd.max()), math.sqrt(float(qdd.max())))
+            if excess <= 1.0:
+                break
+            slowdown *= excess * 1.05
+        self._plan.extend(plan)
+        return RUNNING
+
+    def _plan_line(self, goal: np.ndarray, slowdown: float) -> list[_Waypoint] | MotionStatus:
+        """The waypoints of the straight line to ``goal`` at speeds / ``slowdown``, or why there are none."""
+        line = _Line(self._ref, goal, self.move_speed / slowdown, self.move_rot_speed / slowdown,
+                     self.move_ramp_time * slowdown, self._period)
+        q, plan = self._q_target, []
+        for k, (T, twist, twist_dot) in enumerate(line.samples(), start=1):
+            result = self._ik(T, q)
+            if not result.success:
+                p = goal[:3, 3]
+                if not any(self.kinematics.ik(goal, seed, max_iter=100).success
+                           for seed in (self._q_target, *self._restart_seeds)):
+                    return MotionStatus("failed", f"IK failure: no joint solution found for the goal {_fmt(p)}")
+                return MotionStatus("failed", f"IK failure: the straight line to {_fmt(p)} runs out of the arm's "
+                                              f"reach or joint limits at {_fmt(T[:3, 3])} (waypoint {k}/{line.n})")
+            q = result.q
+            plan.append(_Waypoint(T, q, *self.kinematics.joint_motion(q, twist, twist_dot)))
+        return plan
+
+    def _start_joint_move(self, goal: np.ndarray) -> MotionStatus:
+        named = next((q for name, q in self._named_q.items() if np.allclose(self._named[name], goal, atol=1e-9)), None)
+        if named is None:
+            result = self._ik(goal, self._q_target)
+            if not result.success:
+                return MotionStatus("failed", f"IK failure: no joint solution found for the goal {_fmt(goal[:3, 3])}")
+            named = result.q
+        self._joint_goal = named.copy()
+        self._smoother.set_target(self._joint_goal)
         return RUNNING
 
     def step(self) -> MotionStatus:
-        """One control period of the current move: RUNNING, DONE once settled at the goal, or failed."""
-        move = self._move
-        if move is None:
+        """One control period of the current move: RUNNING, DONE once settled at the goal."""
+        if self._joint_goal is not None:
+            self._period_of_setpoints()
+            if not self._smoother.reached:
+                return RUNNING
+            self._joint_goal = None
+            self._rest_here()
             return DONE
-        T, twist, twist_dot, last = move.next()
-        result = self._ik(T)
-        if not result.success:
-            self._move = None
-            return MotionStatus("failed", f"IK failure: waypoint {move.k}/{move.n} at {_fmt(T[:3, 3])} "
-                                          f"is out of reach")
-        self._track(result.q, *self.kinematics.joint_motion(result.q, twist, twist_dot))
-        self._ref = T
-        if not last:
+        if not self._plan:
+            return DONE
+        waypoint = self._plan.popleft()
+        self._track(waypoint.q, waypoint.qd, waypoint.qdd)
+        self._ref = waypoint.T
+        if self._plan:
             return RUNNING
         self._settle()
-        self._move = None
+        return DONE
+
+    def hold(self) -> MotionStatus:
+        """Keep the arm at the commanded target for one control period (time passes; observers are told).
+
+        A moving arm (the end of an action stream) settles onto that target, jerk-limited; a move in
+        progress is abandoned at its last waypoint.
+        """
+        self._plan.clear()
+        if self._joint_goal is not None:  # hold where the joint move got to, not where it started
+            self._joint_goal = None
+            self._rest_here()
+        self._sync()
+        self._smoother.set_target(self._q_target)
+        self._period_of_setpoints()
         return DONE
 
     def stop(self) -> None:
         """Brake to rest (jerk-limited, streamed), restart the stream there, and hold (``arm.stop()``)."""
-        self._move = None
+        self._plan.clear()
+        self._joint_goal = None
         if self.last_command is not None:
             if not self._smoother.at_rest:
                 self._smoother.brake()

@@ -54,7 +54,8 @@ class ArmKinematics:
         self._camera = model.getFrameId(camera_frame)
         tcp, cam = model.frames[self._tcp], model.frames[self._camera]
         if tcp.parentJoint != cam.parentJoint:
-            raise ValueError(f"frames {tcp_frame!r} and {camera_frame!r} are not on the same link: no constant hand-eye")
+            raise ValueError(f"frames {tcp_frame!r} and {camera_frame!r} are not on the same link: "
+                             "no constant hand-eye")
         self._T_EC = (tcp.placement.inverse() * cam.placement).homogeneous
         self._eye = np.eye(self.nq)
         self._zero = np.zeros(self.nq)

@@ -22,7 +22,11 @@ from .config import ArmLimits
 
 
 class JointSmoother:
-    """One Ruckig online trajectory generator over all arm joints, stepped one servo period at a time."""
+    """One Ruckig online trajectory generator over all arm joints, stepped one servo period at a time.
+
+    Trajectory durations stay continuous (Ruckig's default): rounding them up to whole servo periods
+    (its Discrete mode) leaves a stream of targets with a constant lag that it never makes up.
+    """
 
     def __init__(self, limits: ArmLimits, servo_dt: float) -> None:
         if servo_dt <= 0:
@@ -36,9 +40,8 @@ class JointSmoother:
         self._input.max_velocity = limits.max_velocity
         self._input.max_acceleration = limits.max_acceleration
         self._input.max_jerk = limits.max_jerk
-        # Durations stay continuous: rounding them up to whole servo periods (Ruckig's Discrete mode)
-        # leaves a stream of targets with a constant lag that it never makes up.
         self._zero = np.zeros(self.dof)
+        self._v_cap, self._a_cap = 0.98 * limits.max_velocity, 0.9 * limits.max_acceleration
         self._a_sq_over_j = limits.max_acceleration**2 / limits.max_jerk
         self._result = ruckig.Result.Finished
         self.reset(0.5 * (limits.lower + limits.upper))
@@ -61,9 +64,10 @@ class JointSmoother:
                    qdd_target: np.ndarray | None = None, min_duration: float | None = None) -> None:
         """Head for ``q_target`` (clamped into the limits), arriving with ``qd_target`` and ``qdd_target`` (default 0).
 
-        ``qd_target`` is clipped to the velocity limits and, for joints moving towards a limit, to
-        what can still stop before it; ``qdd_target`` to what Ruckig accepts at that velocity
-        (|a| ≤ a_max and |a| ≤ sqrt(2·j_max·(v_max − |v|))). ``min_duration`` (s) stretches the
+        ``qd_target`` is clipped to 98 % of the velocity limits and, for joints moving towards a limit,
+        to what can still stop before it; ``qdd_target`` to 90 % of the acceleration limits and to
+        half of what Ruckig accepts at that velocity (a²/(2·j_max) ≤ v_max − |v|). Targets right on
+        those bounds make Ruckig's calculation fail, hence the margins. ``min_duration`` (s) stretches the
         trajectory to at least that long: streaming one target per control period with
         ``min_duration`` = the period makes each target be reached at the period's end instead of
         early (and then overshot).
@@ -75,13 +79,13 @@ class JointSmoother:
         inp.target_position = q_target
         v = self._zero
         if qd_target is not None:
-            v_up = np.minimum(lim.max_velocity, self._stoppable(lim.upper - q_target))
-            v_down = np.minimum(lim.max_velocity, self._stoppable(q_target - lim.lower))
+            v_up = np.minimum(self._v_cap, self._stoppable(lim.upper - q_target))
+            v_down = np.minimum(self._v_cap, self._stoppable(q_target - lim.lower))
             v = np.minimum(np.maximum(np.asarray(qd_target, dtype=float), -v_down), v_up)
         inp.target_velocity = v
         a = self._zero
         if qdd_target is not None:
-            a_max = np.minimum(lim.max_acceleration, np.sqrt(2.0 * lim.max_jerk * (lim.max_velocity - np.abs(v))))
+            a_max = np.minimum(self._a_cap, np.sqrt(lim.max_jerk * (lim.max_velocity - np.abs(v))))
             a = np.minimum(np.maximum(np.asarray(qdd_target, dtype=float), -a_max), a_max)
         inp.target_acceleration = a
         inp.minimum_duration = min_duration
@@ -127,7 +131,7 @@ class JointSmoother:
 
     @property
     def reached(self) -> bool:
-        """The current target (position and velocity; after :meth:`brake`, rest) has been reached."""
+        """The current target state (after :meth:`brake`: rest) has been reached."""
         return self._result == ruckig.Result.Finished
 
     @property
