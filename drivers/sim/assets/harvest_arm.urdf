@@ -1,9 +1,13 @@
 <?xml version="1.0"?>
 <!-- harvest_arm: the 6-DOF harvesting arm of the simulated canopy, with a parallel gripper and a
      wrist RGB-D camera. One description for both MuJoCo (physics) and Pinocchio (kinematics, IK).
+     The base is a 0.35 m pedestal (shoulder at 0.45 m), so the canopy's fruits are reached with the
+     wrist bent, away from the wrist singularity of a straight forearm.
      Frames (DESIGN §3): base B = base_link (z up); E = tcp, between the fingertips, z = approach
      axis, fingers open along ±y; camera_optical = the camera frame C in the OpenCV convention
-     (x right, y down, z along the optical axis), i.e. the hand-eye calibration T_C^E.
+     (x right, y down, z along the optical axis), i.e. the hand-eye calibration T_C^E: 5 cm to the
+     -x_E side of the hand and 10 cm behind the tcp, so with x_E pointing down (the reachable way to
+     approach a fruit horizontally) the camera looks from above the gripper with the image upright.
      Joint position and velocity limits are here; acceleration and jerk limits (which URDF cannot
      hold) are in arm.yaml beside this file. The gripper opening g in [0, 1] maps to
      finger_left_joint in [0, 0.045] m; finger_right_joint mimics it. -->
@@ -17,18 +21,18 @@
 
   <link name="base_link">
     <inertial>
-      <origin xyz="0 0 0.05" rpy="0 0 0"/>
+      <origin xyz="0 0 0.175" rpy="0 0 0"/>
       <mass value="4.0"/>
       <inertia ixx="0.009733" ixy="0" ixz="0" iyy="0.009733" iyz="0" izz="0.012800"/>
     </inertial>
     <visual>
-      <origin xyz="0 0 0.05" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.08" length="0.1"/></geometry>
+      <origin xyz="0 0 0.175" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.08" length="0.35"/></geometry>
       <material name="grey"/>
     </visual>
     <collision>
-      <origin xyz="0 0 0.05" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.08" length="0.1"/></geometry>
+      <origin xyz="0 0 0.175" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.08" length="0.35"/></geometry>
     </collision>
   </link>
   <link name="link1">
@@ -171,7 +175,7 @@
   <joint name="joint1" type="revolute">
     <parent link="base_link"/>
     <child link="link1"/>
-    <origin xyz="0 0 0.10" rpy="0 0 0"/>
+    <origin xyz="0 0 0.35" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-2.967" upper="2.967" velocity="2.0" effort="150"/>
   </joint>
@@ -233,6 +237,6 @@
   <joint name="camera_joint" type="fixed">
     <parent link="tcp"/>
     <child link="camera_optical"/>
-    <origin xyz="0.05 0 -0.10" rpy="0 0 1.5707963"/>
+    <origin xyz="-0.05 0 -0.10" rpy="0 0 -1.5707963"/>
   </joint>
 </robot>

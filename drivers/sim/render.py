@@ -1,0 +1,187 @@
+"""RGB-D + instance segmentation from the wrist camera of the simulated canopy, with D405-like depth.
+
+:class:`SimRenderer` keeps one :class:`mujoco.Renderer` and renders the world's ``"wrist"`` camera in
+three passes over one scene update: colour, depth (MuJoCo's linearised z-buffer = distance along the
+optical axis, i.e. the planar depth of DESIGN §3) and segmentation (geom id per pixel, mapped to fruit
+ids). The depth is then made to look like a RealSense D405's:
+
+- **range clipping**: no depth nearer than ``near`` (0.07 m, the D405's minimum) or beyond ``far``;
+  the background (rendered at the GL far plane, 4 m) falls beyond ``far`` and gets 0;
+- **noise**: zero-mean Gaussian with std ``depth_noise``·z² (stereo error grows with z²);
+- **edge holes**: pixels within ``edge_holes`` px of a depth discontinuity (a jump of more than
+  ``edge_threshold`` between neighbours) get 0, as stereo matching fails on occlusion edges;
+- optional random ``dropout`` of isolated pixels.
+
+0 means "no depth" (DESIGN §3). The noise-free, clipped depth is kept as ``depth_true`` for ground
+truth. ``K`` is exact: the MuJoCo camera is built from the same intrinsics (see :mod:`.world`).
+
+Importing this module does not import MuJoCo (:class:`CameraConfig` is plain data, used by the layout
+generator too); :class:`SimRenderer` does.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported (lazily, by SimRenderer)
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The wrist camera: D405-like intrinsics (OpenCV convention: pixel centres at integer (u, v)),
+    range and depth-noise model. ``seed`` seeds the noise (each frame draws fresh noise)."""
+
+    width: int = 640
+    height: int = 480
+    fx: float = 386.0
+    fy: float = 386.0
+    cx: float = 320.0
+    cy: float = 240.0
+    near: float = 0.07
+    far: float = 1.5
+    depth_noise: float = 0.001      # std = depth_noise · z² (m); 0 disables
+    edge_holes: int = 2             # px dropped on each side of a depth discontinuity; 0 disables
+    edge_threshold: float = 0.03    # m: a neighbour-to-neighbour jump above this is a discontinuity
+    dropout: float = 0.0            # fraction of pixels dropped at random
+    seed: int = 0
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def fovy(self) -> float:
+        """Vertical field of view (degrees) equivalent to ``fy`` and ``height``."""
+        return math.degrees(2.0 * math.atan(self.height / (2.0 * self.fy)))
+
+
+@dataclass
+class RenderOutput:
+    """One rendered frame.
+
+    ``rgb`` uint8 H×W×3; ``depth`` float32 H×W metres as the sensor gives it (noise, holes, clipping;
+    0 = no depth); ``depth_true`` the same without noise or holes (clipped); ``segmentation`` int32
+    H×W fruit id per pixel (−1 elsewhere); ``leaf_mask`` bool H×W; ``K`` 3×3; ``T_BC`` 4×4 optical
+    frame pose at capture; ``stamp`` the world's sim time.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    depth_true: np.ndarray
+    segmentation: np.ndarray
+    leaf_mask: np.ndarray
+    K: np.ndarray
+    T_BC: np.ndarray
+    stamp: float
+
+    def to_frame(self):
+        """As a :class:`harvest_bt.types.RGBDFrame` (rgb, depth, K, stamp, T_BC)."""
+        from harvest_bt.types import RGBDFrame
+
+        return RGBDFrame(rgb=self.rgb, depth=self.depth, K=self.K.copy(), stamp=self.stamp, T_BC=self.T_BC.copy())
+
+
+class SimRenderer:
+    """Renders a :class:`~.world.SimWorld`'s wrist camera.
+
+    ``camera_config`` defaults to the world's. A config with other intrinsics is written into the
+    model's camera (the world has one wrist camera: the last renderer built sets it). One
+    :class:`mujoco.Renderer` is created and reused; call :meth:`close` (or use as a context manager)
+    to free its GL context.
+    """
+
+    def __init__(self, world, camera_config: CameraConfig | None = None):
+        import mujoco
+
+        self._mj = mujoco
+        self.world = world
+        self.config = camera_config if camera_config is not None else world.camera_config
+        cfg = self.config
+        m = world.model
+        if cfg.width > m.vis.global_.offwidth or cfg.height > m.vis.global_.offheight:
+            raise ValueError(f"camera {cfg.width}×{cfg.height} exceeds the model's offscreen buffer "
+                             f"{m.vis.global_.offwidth}×{m.vis.global_.offheight}; build the world with this camera")
+        cam = world.camera_id
+        m.cam_resolution[cam] = [cfg.width, cfg.height]
+        m.cam_sensorsize[cam] = [cfg.width * 1e-5, cfg.height * 1e-5]
+        m.cam_intrinsic[cam] = [cfg.fx * 1e-5, cfg.fy * 1e-5,
+                                ((cfg.width - 1) / 2.0 - cfg.cx) * 1e-5, ((cfg.height - 1) / 2.0 - cfg.cy) * 1e-5]
+        m.cam_fovy[cam] = cfg.fovy
+        self.renderer = mujoco.Renderer(m, height=cfg.height, width=cfg.width)
+        self.rng = np.random.default_rng(cfg.seed)
+        self._fruit_lut = world.geom_fruit_id.astype(np.int32)
+        self._leaf_lut = world.leaf_geom_mask.copy()
+        self._kernel = None
+        if cfg.edge_holes > 0:
+            k = 2 * cfg.edge_holes - 1
+            self._kernel = np.ones((k, k), np.uint8)
+
+    @property
+    def K(self) -> np.ndarray:
+        return self.config.K
+
+    def close(self) -> None:
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def render(self) -> RenderOutput:
+        """Render the current state of the world from the wrist camera."""
+        world, r, cfg = self.world, self.renderer, self.config
+        mujoco = self._mj
+        r.update_scene(world.data, camera=world.camera_id)
+        rgb = r.render().copy()
+        r.enable_depth_rendering()
+        depth_gl = r.render()
+        r.disable_depth_rendering()
+        r.enable_segmentation_rendering()
+        seg = r.render()
+        r.disable_segmentation_rendering()
+
+        objid, objtype = seg[..., 0], seg[..., 1]
+        is_geom = (objtype == int(mujoco.mjtObj.mjOBJ_GEOM)) & (objid >= 0)
+        gid = np.where(is_geom, objid, 0)
+        segmentation = np.where(is_geom, self._fruit_lut[gid], -1).astype(np.int32)
+        leaf_mask = is_geom & self._leaf_lut[gid]
+
+        depth_true = np.asarray(depth_gl, dtype=np.float32)
+        out_of_range = (depth_true < cfg.near) | (depth_true > cfg.far) | ~np.isfinite(depth_true)
+        depth_true = np.where(out_of_range, np.float32(0.0), depth_true).astype(np.float32)
+        depth = self._sensor_depth(depth_true)
+        return RenderOutput(rgb=rgb, depth=depth, depth_true=depth_true, segmentation=segmentation,
+                            leaf_mask=leaf_mask, K=cfg.K, T_BC=world.camera_pose(), stamp=world.time)
+
+    def _sensor_depth(self, depth_true: np.ndarray) -> np.ndarray:
+        import cv2
+
+        cfg = self.config
+        depth = depth_true.copy()
+        valid = depth > 0
+        if cfg.depth_noise > 0:
+            noise = self.rng.standard_normal(depth.shape, dtype=np.float32)
+            depth += noise * (np.float32(cfg.depth_noise) * depth_true * depth_true)
+        if self._kernel is not None:
+            # A discontinuity: the 3×3 max − min of the depth (no-depth pixels read as the far range)
+            # exceeds the threshold; holes grow edge_holes px around it on both sides.
+            d = np.where(valid, depth_true, np.float32(cfg.far * 2))
+            k3 = np.ones((3, 3), np.uint8)
+            jump = (cv2.dilate(d, k3) - cv2.erode(d, k3)) > cfg.edge_threshold
+            if cfg.edge_holes > 1:
+                jump = cv2.dilate(jump.view(np.uint8), self._kernel).view(bool)
+            valid &= ~jump
+        if cfg.dropout > 0:
+            valid &= self.rng.random(depth.shape, dtype=np.float32) >= cfg.dropout
+        depth[~valid] = 0.0
+        # Noise must not push a pixel out of the camera's range either.
+        depth[(depth < cfg.near) | (depth > cfg.far)] = 0.0
+        return depth

@@ -1,0 +1,167 @@
+"""Layouts of the simulated canopy: determinism, geometry, reach, and the four presets' occlusion."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+import pytest
+
+from harvest_bt.drivers.sim.layouts import (
+    HARVEST_POINT_ELEVATION,
+    PRESETS,
+    Layout,
+    approach_rotation,
+    arm_ik,
+    generate_layout,
+    harvest_direction,
+    harvest_point,
+    list_layouts,
+    point_segment_distance,
+    preset,
+    reachable,
+)
+
+BINS = [(0.0, 0.25), (0.25, 0.5), (0.5, 0.75), (0.75, 1.0 + 1e-9)]
+
+
+def test_same_seed_gives_the_same_layout():
+    a = generate_layout(7, n_fruits=6, leaf_density=0.5, cluster=0.3)
+    b = generate_layout(7, n_fruits=6, leaf_density=0.5, cluster=0.3)
+    assert a == b
+    assert a.fruits == b.fruits and a.leaves == b.leaves and a.branches == b.branches
+
+
+def test_different_seeds_differ():
+    a, b = generate_layout(1), generate_layout(2)
+    assert a != b
+    assert a.fruits[0].centre != b.fruits[0].centre
+
+
+def test_arguments_are_checked():
+    with pytest.raises(ValueError, match="leaf_density"):
+        generate_layout(0, leaf_density=1.5)
+    with pytest.raises(ValueError, match="n_fruits"):
+        generate_layout(0, n_fruits=0)
+    with pytest.raises(ValueError, match="could not place 60 fruits"):
+        generate_layout(0, n_fruits=60)
+
+
+def _layouts():
+    return [preset(n) for n in list_layouts()] + [
+        generate_layout(s, n_fruits=4 + s % 5, leaf_density=(s % 4) / 3, cluster=(s % 3) / 2) for s in range(6)
+    ]
+
+
+@pytest.mark.parametrize("layout", _layouts(), ids=lambda L: L.name)
+def test_nothing_intersects(layout: Layout):
+    fruits = layout.fruits
+    assert len({f.id for f in fruits}) == len(fruits)
+    for i, f in enumerate(fruits):
+        c = np.asarray(f.centre)
+        assert 0.035 <= f.radius <= 0.04
+        anchor = np.asarray(f.stem_anchor)
+        assert anchor[2] > c[2] + f.radius  # the stem anchor is above the fruit
+        for g in fruits[i + 1 :]:
+            assert np.linalg.norm(c - np.asarray(g.centre)) > f.radius + g.radius
+        for b in (*layout.branches, layout.trunk):
+            assert point_segment_distance(c, b.p0, b.p1) > f.radius + b.radius
+        for leaf in layout.leaves:
+            pts = leaf.sample_points()
+            assert np.min(np.linalg.norm(pts - c, axis=1)) > f.radius + leaf.size[2] / 2
+    # In MuJoCo: no contact anywhere at rest, arm at home included.
+    pytest.importorskip("mujoco")
+    from harvest_bt.drivers.sim.world import SimWorld
+
+    world = SimWorld(layout)
+    assert world.data.ncon == 0
+
+
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_every_preset_fruit_is_reachable_with_a_horizontal_approach(name):
+    layout = preset(name)
+    for f in layout.fruits:
+        assert reachable(f.centre, f.radius, f.stem_anchor)
+        c = np.asarray(f.centre)
+        u = -harvest_direction(c)
+        R = approach_rotation(u)
+        for p in (c, harvest_point(c, f.radius, f.stem_anchor)):
+            q = arm_ik(p, R)
+            assert q is not None
+    if name == "sparse":  # the closed-form IK lands where MuJoCo says it does
+        pytest.importorskip("mujoco")
+        from harvest_bt.drivers.sim.world import SimWorld
+
+        world = SimWorld(layout)
+        for f in layout.fruits:
+            c = np.asarray(f.centre)
+            R = approach_rotation(-harvest_direction(c))
+            world.set_arm_q(arm_ik(c, R))
+            T = world.tcp_pose()
+            assert np.allclose(T[:3, 3], c, atol=1e-6) and np.allclose(T[:3, :3], R, atol=1e-6)
+
+
+def test_harvest_point_rule():
+    c = np.array([0.7, 0.2, 0.5])
+    r = 0.04
+    hp = harvest_point(c, r, c + [0.0, 0.0, 0.07])
+    assert np.linalg.norm(hp - c) == pytest.approx(r)
+    assert hp[2] == pytest.approx(c[2] - r * math.sin(HARVEST_POINT_ELEVATION))
+    horiz = (hp - c)[:2] / np.linalg.norm((hp - c)[:2])
+    assert np.allclose(horiz, -c[:2] / np.linalg.norm(c[:2]))  # faces the base axis
+
+
+def test_unknown_preset_is_a_clear_error():
+    with pytest.raises(ValueError) as err:
+        preset("jungle")
+    msg = str(err.value)
+    assert "jungle" in msg
+    for name in list_layouts():
+        assert name in msg
+
+
+def test_presets_are_listed_and_documented():
+    names = list_layouts()
+    assert names == ["sparse", "moderate", "dense", "clustered"]
+    for name in names:
+        layout = preset(name)
+        assert layout.name == name
+        assert layout.description and PRESETS[name].__doc__
+        assert preset(name) is layout  # built once
+    assert sum(len(preset(n).fruits) for n in names) == 25  # the paper's 25 cases
+
+
+@pytest.fixture(scope="module")
+def preset_truth():
+    """φ and harvest-point visibility of every preset fruit, rendered from HOME_Q."""
+    pytest.importorskip("mujoco")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from harvest_bt.drivers.sim.groundtruth import ground_truth
+    from harvest_bt.drivers.sim.render import SimRenderer
+    from harvest_bt.drivers.sim.world import HOME_Q, SimWorld
+
+    out = {}
+    for name in list_layouts():
+        world = SimWorld(preset(name))
+        assert np.allclose(world.arm_q(), HOME_Q)
+        with SimRenderer(world) as r:
+            frame = r.render()
+        out[name] = ground_truth(world, frame)
+        assert len(out[name]) == len(world.fruit_ids), f"{name}: every fruit is visible from home"
+    return out
+
+
+def test_presets_span_all_four_occlusion_bins(preset_truth):
+    phis = [t.phi for truths in preset_truth.values() for t in truths]
+    counts = [sum(lo <= p < hi for p in phis) for lo, hi in BINS]
+    assert all(n >= 2 for n in counts), f"φ per bin {counts}: {sorted(round(p, 2) for p in phis)}"
+    sparse = [t.phi for t in preset_truth["sparse"]]
+    dense = [t.phi for t in preset_truth["dense"]]
+    assert np.median(sparse) < 0.25 and np.median(dense) >= 0.5
+
+
+def test_most_harvest_points_are_visible_from_the_robot(preset_truth):
+    flags = [t.harvest_point_visible for truths in preset_truth.values() for t in truths]
+    assert np.mean(flags) >= 0.75
+    assert all(t.harvest_point_visible for t in preset_truth["sparse"])
