@@ -91,9 +91,16 @@ def _along_tool_axis(T: np.ndarray, distance: float) -> np.ndarray:
     return out
 
 
+def _radial(p: np.ndarray) -> float:
+    return float(np.hypot(p[0], p[1]))
+
+
 @register_leaf()
 class Retract(_MoveLeaf):
-    """Pull back along the approach axis (this detaches a held fruit), then go to the observation pose."""
+    """Pull back along the approach axis (this detaches a held fruit), then go to the observation pose.
+
+    The pull-back stops at the home pose's distance from the base: an arm already at (or behind) the
+    observation pose only goes home."""
 
     PARAMS = {
         "distance": ParamInfo(float, required=False, default_value=0.12, minimum=0.0, maximum=0.5,
@@ -103,9 +110,14 @@ class Retract(_MoveLeaf):
 
     def waypoints(self) -> list[tuple[np.ndarray, str]]:
         motion = self.drivers.motion
-        points = [(_along_tool_axis(motion.ee_pose(), -self.params["distance"]), "line")]
+        T, home = motion.ee_pose(), motion.named_pose("home")
+        along = T[:3, 2]
+        # how far back the tool axis may go before the TCP is nearer the base than home
+        room = (_radial(T[:3, 3]) - _radial(home[:3, 3])) / max(float(np.hypot(along[0], along[1])), 1e-6)
+        pull = min(self.params["distance"], max(room, 0.0))
+        points = [(_along_tool_axis(T, -pull), "line")] if pull > 1e-3 else []
         if self.params["to_home"]:
-            points.append((motion.named_pose("home"), "joint"))
+            points.append((home, "joint"))
         return points
 
 
@@ -138,21 +150,27 @@ class MoveHome(_MoveLeaf):
 
 @register_leaf()
 class Release(HarvestBehaviour):
-    """Open the gripper over the bin, holding the arm still; SUCCESS once it is open and holds nothing."""
+    """Open the gripper over the bin, holding the arm still; SUCCESS once it is open, holds nothing, and
+    the fruit has had ``settle_ticks`` control periods to drop."""
 
     PARAMS = {"max_ticks": ParamInfo(int, required=False, default_value=24, minimum=1,
-                                     description="control periods to wait for the gripper to open")}
+                                     description="control periods to wait for the gripper to open"),
+              "settle_ticks": ParamInfo(int, required=False, default_value=8, minimum=0,
+                                        description="control periods to wait after opening, for the fruit to fall")}
     WRITES = bbk.ports(bbk.FAILURE_REASON)
     DRIVERS = ("gripper", "motion")
 
     def initialise(self) -> None:
         self.drivers.gripper.set_opening(1.0)
         self.waited = 0
+        self.settled = 0
 
     def update(self) -> Status:
         gripper = self.drivers.gripper
         if gripper.opening() >= 0.9 and not gripper.is_holding():
-            return Status.SUCCESS
+            if self.settled >= self.params["settle_ticks"]:
+                return Status.SUCCESS
+            self.settled += 1
         result = self.drivers.motion.hold()
         if result.failed:
             return fail(self, f"Release: {result.reason}")

@@ -108,7 +108,7 @@ trees:
           - RecordAttempt: {outcome: success}
 
   recover:
-    description: "Step 3: record the dropped attempt and retract; the next attempt reschedules from scratch"
+    description: "Step 3: record the dropped attempt, retract and open the gripper; the next attempt reschedules from scratch"
     root:
       Sequence:
         name: RecordAndRetract
@@ -116,3 +116,4 @@ trees:
         children:
           - RecordAttempt: {outcome: failure}
           - Retract: {distance: $retract_distance}
+          - Release

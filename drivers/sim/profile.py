@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 
 from harvest_bt.drivers.demonstrator import ScriptedDemonstrator
-from harvest_bt.method.transforms import pose_to_matrix, matrix_to_rotvec
 from harvest_bt.motion.config import ArmLimits, load_arm_config
 from harvest_bt.motion.executor import CartesianExecutor
 from harvest_bt.motion.kinematics import ArmKinematics
@@ -26,9 +25,9 @@ from .layouts import generate_layout, list_layouts, preset
 from .render import CameraConfig, SimRenderer
 from .world import HOME_Q, SimWorld
 
-# TCP pointing down over the bin (tool z = −z_B), 20 cm above its rim.
-BIN_DROP_POSITION = (0.0, -0.45, 0.50)
-BIN_DROP_ROTATION = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+# Over the bin: the home configuration turned to face −y (joint1 − π/2), reaching out over the bin's
+# centre 25 cm above its rim; the bin is reached and left by a joint-space move.
+BIN_DROP_POSITION = (0.0, -0.45, 0.55)
 WORKSPACE = (np.array([-0.35, -0.75, 0.05]), np.array([1.05, 0.75, 1.15]))
 
 
@@ -50,6 +49,18 @@ def select_layout(config: dict[str, Any], seed: int | None):
     return preset(name)
 
 
+def bin_configuration(kinematics: ArmKinematics, position) -> np.ndarray:
+    """Joints putting the TCP at ``position`` over the bin, in the home posture turned to face −y."""
+    seed = np.asarray(HOME_Q, float).copy()
+    seed[0] -= np.pi / 2
+    T = kinematics.fk(seed)
+    T[:3, 3] = np.asarray(position, float)
+    result = kinematics.ik(T, seed, max_iter=200)
+    if not result.success:
+        raise ValueError(f"sim profile: bin_position {list(position)} is out of the arm's reach")
+    return result.q
+
+
 def build(config: dict[str, Any], seed: int | None = None) -> Drivers:
     """The MuJoCo canopy with the sim arm, gripper, camera, ground-truth detector and referee."""
     noise_seed = 0 if seed is None else int(seed)
@@ -61,12 +72,12 @@ def build(config: dict[str, Any], seed: int | None = None) -> Drivers:
     renderer = SimRenderer(world, camera_config)
     camera = SimCamera(renderer, lost_frame_rate=float(config.get("lost_frame_rate", 0.0)), seed=noise_seed + 1)
     detector = SimGroundTruthDetector(world, camera, seed=noise_seed + 2, **config.get("detector", {}))
-    bin_pose = pose_to_matrix(np.asarray(config.get("bin_pose", BIN_DROP_POSITION), float),
-                              matrix_to_rotvec(BIN_DROP_ROTATION))
     arm_config = load_arm_config()
     kinematics = ArmKinematics.from_urdf(arm_config.urdf, arm_config.arm_joints)
     motion = CartesianExecutor(kinematics, arm, gripper, ArmLimits.from_config(arm_config, kinematics),
-                               named_poses={"home": kinematics.fk(np.asarray(HOME_Q)), "bin": bin_pose},
+                               named_poses={}, named_configurations={
+                                   "home": np.asarray(HOME_Q),
+                                   "bin": bin_configuration(kinematics, config.get("bin_position", BIN_DROP_POSITION))},
                                workspace=WORKSPACE, **config.get("motion", {}))
     policy_config = dict(config.get("policy", {"type": "demonstrator"}))
     kind = policy_config.pop("type", "demonstrator")
