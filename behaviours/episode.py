@@ -91,7 +91,7 @@ class RecordAttempt(HarvestBehaviour):
         referee = getattr(self.drivers, "referee", None)
         if referee is not None:
             verdict = referee.judge(self.params["outcome"], reason)
-            record.update(success=verdict["success"], approach=verdict["approach"], failure_reason=verdict["reason"])
+            record.update({k: v for k, v in verdict.items() if k != "reason"}, failure_reason=verdict["reason"])
         record["cycle_time_s"] = record["duration_s"] if record["success"] else None
         self.write(bbk.ATTEMPTS, list(self.read(bbk.ATTEMPTS, [])) + [record])
         self.write(bbk.FAILURE_REASON, None)

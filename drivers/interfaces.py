@@ -145,9 +145,13 @@ class Referee(Protocol):
     """Ground-truth scoring of attempts (sim and mocks only; absent on a real robot).
 
     ``begin_attempt`` is told the scheduled fruit's ground-truth id; ``judge`` returns
-    ``{"success": bool, "approach": bool, "reason": str | None}`` by the paper's definitions.
+    ``{"success": bool, "approach": bool, "reason": str | None, ...}`` by the paper's definitions;
+    ``fruits_left`` lists the fruits still on the tree (an episode ends when none is a candidate,
+    which need not mean none is left).
     """
 
     def begin_attempt(self, source_id: int | None) -> None: ...
 
     def judge(self, tree_outcome: str, tree_reason: str | None) -> dict: ...
+
+    def fruits_left(self) -> list[int]: ...

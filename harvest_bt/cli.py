@@ -125,13 +125,24 @@ def cmd_run(args: argparse.Namespace) -> int:
         profile = load_profile(args.profile)
     except ProfileError as err:
         raise UsageError(str(err)) from err
+    if "layout" in profile.config:
+        # --layout picks a preset; --seed alone generates a layout from the seed
+        if args.layout is not None:
+            profile.config["layout"] = args.layout
+        elif args.seed is not None:
+            profile.config["layout"] = None
+    elif args.layout is not None:
+        raise UsageError(f"profile '{profile.name}' has no layouts (--layout is for the sim profile)")
     library = _library(args.trees)
     # a profile's parameters apply where the tree has them; --set names must exist in the tree
     scope = library.params_of(args.name)
     overrides = {k: v for k, v in profile.params.items() if k in scope}
     overrides.update(_parse_sets(args.set))
     library.build(args.name, overrides=overrides)  # validate the overrides before any driver starts
-    drivers = profile.build(seed=args.seed)
+    try:
+        drivers = profile.build(seed=args.seed)
+    except ValueError as err:
+        raise UsageError(str(err)) from err
     out_dir = Path(args.out or f"runs/{args.name}")
     policy = drivers.policy
     print(f"tree '{args.name}' on profile '{profile.name}'; policy: {getattr(policy, 'name', type(policy).__name__)}"
@@ -154,7 +165,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                           max_ticks=args.max_ticks, on_attempt=on_attempt, on_tick=on_tick)
     finally:
         progress.close()
-    print(f"episode ended: {report.end_reason}")
+    left = report.summary.get("fruits_left")
+    print(f"episode ended: {report.end_reason}" + ("" if left is None else f"; fruits left on the tree: {len(left)}"))
     print(format_summary(report.summary))
     rtf = report.sim_time_s / report.wall_time_s if report.wall_time_s > 0 else float("inf")
     print(f"{report.result.ticks} ticks, {report.sim_time_s:.1f} s run clock in {report.wall_time_s:.1f} s wall "
@@ -225,8 +237,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = with_trees(sub.add_parser("run", help="run a named tree on a driver profile"))
     p.add_argument("name")
-    p.add_argument("--profile", default="mock", help="driver profile name or file (default: mock)")
-    p.add_argument("--seed", type=int, default=None, help="seed of the scene (same seed, same run)")
+    p.add_argument("--profile", default="sim", help="driver profile name or file (default: sim, the MuJoCo canopy)")
+    p.add_argument("--layout", default=None, help="a preset layout of the sim profile (sparse, moderate, dense, clustered)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seed of the scene and its noise (same seed, same run); without --layout the sim generates a layout from it")
     p.add_argument("--out", default=None, help="output directory (default: runs/NAME)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a tree parameter")
     p.add_argument("--max-ticks", type=int, default=200_000)

@@ -110,7 +110,10 @@ def run_tree(library: TreeLibrary, name: str, drivers: Drivers, out_dir: Path | 
         end_reason = f"fault: {result.error}"
     elif result.stopped_by_limit:
         end_reason = f"tick limit of {max_ticks} reached"
-    report = RunReport(tree=name, result=result, attempts=done, summary=summarise(done), end_reason=end_reason,
+    summary = summarise(done)
+    if drivers.referee is not None and hasattr(drivers.referee, "fruits_left"):
+        summary["fruits_left"] = sorted(drivers.referee.fruits_left())
+    report = RunReport(tree=name, result=result, attempts=done, summary=summary, end_reason=end_reason,
                        sim_time_s=float(drivers.clock.now()) - t0_sim, wall_time_s=wall)
     if out_dir is not None:
         report.files = _write_outputs(out_dir, root, recorder, report, drivers)

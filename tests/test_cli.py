@@ -103,5 +103,5 @@ def test_run_rejects_bad_input_in_one_line(tmp_path):
 def test_same_seed_gives_the_same_run(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     for out in (a, b):
-        assert cli("run", "harvest", "--seed", "7", "--out", str(out)).returncode == 0
+        assert cli("run", "harvest", "--profile", "mock", "--seed", "7", "--out", str(out)).returncode == 0
     assert (a / "attempts.json").read_text() == (b / "attempts.json").read_text()

@@ -293,6 +293,10 @@ class MockReferee:
         d = np.linalg.norm(self.motion.ee_pose()[:3, 3] - fruit.centre) - fruit.radius
         self.min_distance = min(self.min_distance, d)
 
+    def fruits_left(self) -> list[int]:
+        """Fruits still hanging on the tree."""
+        return [f.id for f in self.scene.on_tree()]
+
     def judge(self, tree_outcome: str, tree_reason: str | None) -> dict:
         binned = {f.id for f in self.scene.fruits if f.in_bin} - self.binned_before
         success = self.target in binned

@@ -192,6 +192,10 @@ class SimReferee:
             d = np.linalg.norm(tcp - w.fruit_centre(self.target)) - w.fruit_radius(self.target)
             self.min_distance = min(self.min_distance, float(d))
 
+    def fruits_left(self) -> list[int]:
+        """Fruits still hanging on the tree."""
+        return list(self.world.fruits_attached())
+
     def judge(self, tree_outcome: str, tree_reason: str | None) -> dict:
         binned = set(self.world.fruits_in_bin()) - self._binned_before
         success = self.target in binned

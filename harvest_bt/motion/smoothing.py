@@ -109,9 +109,16 @@ class JointSmoother:
         self._result = ruckig.Result.Working
 
     def step(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Advance one servo period; returns the new setpoint (q clipped into the limits, qd, qdd)."""
-        out = self._output
-        self._result = self._ruckig.update(self._input, out)
+        """Advance one servo period; returns the new setpoint (q clipped into the limits, qd, qdd).
+
+        Round-off velocities and accelerations (below 1e-9) are flushed to zero first: Ruckig's
+        synchronisation fails on a state at its target that is "moving" at 1e-16 rad/s."""
+        out, inp = self._output, self._input
+        for name in ("current_velocity", "current_acceleration"):
+            state = np.asarray(getattr(inp, name))
+            if np.any(state) and np.all(np.abs(state) < 1e-9):
+                setattr(inp, name, self._zero)
+        self._result = self._ruckig.update(inp, out)
         out.pass_to_input(self._input)
         q = np.array(out.new_position)
         np.maximum(q, self.limits.lower, out=q)

@@ -1,0 +1,53 @@
+"""The harvest tree end to end on the MuJoCo canopy: the scripted demonstrator through Ruckig-smoothed
+Pinocchio IK, ground-truth detection, scoring by the referee, and the trace checked for limits."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from harvest_bt.drivers.profiles import load_profile
+from harvest_bt.run import run_tree
+from harvest_bt.trace import check_limits
+
+
+def sim_run(library, tmp_path, layout="moderate", seed=None, **params):
+    profile = load_profile("sim")
+    profile.config["layout"] = layout
+    drivers = profile.build(seed=seed)
+    report = run_tree(library, "harvest", drivers, out_dir=tmp_path, overrides=params)
+    assert report.error is None, report.error
+    return report, drivers
+
+
+def test_two_attempts_harvest_and_the_trace_stays_within_the_joint_limits(library, tmp_path):
+    report, drivers = sim_run(library, tmp_path, max_attempts=2)
+    assert len(report.attempts) == 2
+    assert [a["success"] for a in report.attempts] == [True, True], report.attempts
+    world = drivers.extras["world"]
+    assert sorted(world.fruits_in_bin()) == sorted(a["fruit_id"] for a in report.attempts)
+    for a in report.attempts:
+        assert a["approach"] and 0 < a["cycle_time_s"] < 20
+    trace = dict(np.load(tmp_path / "trace.npz"))
+    assert len(trace["t"]) > 100 and np.all(np.diff(trace["t"]) > 0)
+    assert check_limits(trace) == []
+    # the dumps of a sim run
+    for name in ("ticks.jsonl", "attempts.json", "summary.json", "replay.html"):
+        assert (tmp_path / name).is_file()
+    assert len(list((tmp_path / "overlays").glob("query_*.png"))) >= 2
+    assert json.loads((tmp_path / "summary.json").read_text())["fruits_left"] == sorted(world.fruits_attached())
+
+
+def test_the_same_seed_gives_the_same_attempts(library, tmp_path):
+    a, _ = sim_run(library, tmp_path / "a", seed=5, max_attempts=1)
+    b, _ = sim_run(library, tmp_path / "b", seed=5, max_attempts=1)
+    assert a.attempts == b.attempts
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("layout", ["sparse", "moderate", "dense", "clustered"])
+def test_the_presets_are_harvested_with_at_least_90_percent_success(library, tmp_path, layout):
+    report, _ = sim_run(library, tmp_path, layout=layout)
+    assert report.attempts and report.summary["success_rate"] >= 0.9, report.attempts
