@@ -52,23 +52,34 @@ class ExecuteChunk(_MotionLeaf):
         return Status.SUCCESS if self.index >= len(self.actions) else Status.RUNNING
 
 
+Waypoint = tuple[np.ndarray, str]
+
+
 class _MoveLeaf(_MotionLeaf):
     """Runs through a list of waypoints (pose, path), one move at a time, one control period per tick;
-    path "line" is a straight line, "joint" a joint-space move (see the Motion interface)."""
+    path "line" is a straight line, "joint" a joint-space move (see the Motion interface). A waypoint
+    may be a list of alternatives, best first: the first one the motion driver can plan is taken."""
 
     WRITES = bbk.ports(bbk.FAILURE_REASON)
 
-    def waypoints(self) -> list[tuple[np.ndarray, str]]:
+    def waypoints(self) -> list[Waypoint | list[Waypoint]]:
         raise NotImplementedError
 
     def initialise(self) -> None:
         self.pending = self.waypoints()
         self.started = False
 
+    def _start(self, waypoint: Waypoint | list[Waypoint]):
+        for option in waypoint if isinstance(waypoint, list) else [waypoint]:
+            result = self.drivers.motion.start_move(*option)
+            if not result.failed:
+                break
+        return result
+
     def update(self) -> Status:
         while self.pending:
             if not self.started:
-                result = self.drivers.motion.start_move(*self.pending[0])
+                result = self._start(self.pending[0])
                 self.started = True
             else:
                 result = self.drivers.motion.step()
@@ -99,8 +110,8 @@ def _radial(p: np.ndarray) -> float:
 class Retract(_MoveLeaf):
     """Pull back along the approach axis (this detaches a held fruit), then go to the observation pose.
 
-    The pull-back stops at the home pose's distance from the base: an arm already at (or behind) the
-    observation pose only goes home."""
+    The pull-back stops at the home pose's distance from the base (an arm already at or behind the
+    observation pose only goes home) and is shortened (¾, ½, ¼) where the arm cannot make all of it."""
 
     PARAMS = {
         "distance": ParamInfo(float, required=False, default_value=0.12, minimum=0.0, maximum=0.5,
@@ -108,14 +119,14 @@ class Retract(_MoveLeaf):
         "to_home": ParamInfo(bool, required=False, default_value=True, description="finish at the home pose"),
     }
 
-    def waypoints(self) -> list[tuple[np.ndarray, str]]:
+    def waypoints(self) -> list[Waypoint | list[Waypoint]]:
         motion = self.drivers.motion
         T, home = motion.ee_pose(), motion.named_pose("home")
         along = T[:3, 2]
         # how far back the tool axis may go before the TCP is nearer the base than home
         room = (_radial(T[:3, 3]) - _radial(home[:3, 3])) / max(float(np.hypot(along[0], along[1])), 1e-6)
         pull = min(self.params["distance"], max(room, 0.0))
-        points = [(_along_tool_axis(T, -pull), "line")] if pull > 1e-3 else []
+        points: list = [[(_along_tool_axis(T, -pull * f), "line") for f in (1.0, 0.75, 0.5, 0.25)]] if pull > 1e-3 else []
         if self.params["to_home"]:
             points.append((home, "joint"))
         return points
@@ -128,7 +139,7 @@ class BackOff(_MoveLeaf):
     PARAMS = {"distance": ParamInfo(float, required=False, default_value=0.08, minimum=0.0, maximum=0.5,
                                     description="back-off along the tool axis (m)")}
 
-    def waypoints(self) -> list[tuple[np.ndarray, str]]:
+    def waypoints(self) -> list[Waypoint | list[Waypoint]]:
         return [(_along_tool_axis(self.drivers.motion.ee_pose(), -self.params["distance"]), "line")]
 
 
@@ -136,7 +147,7 @@ class BackOff(_MoveLeaf):
 class MoveToBin(_MoveLeaf):
     """Carry the fruit to the drop pose above the collection bin."""
 
-    def waypoints(self) -> list[tuple[np.ndarray, str]]:
+    def waypoints(self) -> list[Waypoint | list[Waypoint]]:
         return [(self.drivers.motion.named_pose("bin"), "joint")]
 
 
@@ -144,7 +155,7 @@ class MoveToBin(_MoveLeaf):
 class MoveHome(_MoveLeaf):
     """Go to the observation (home) pose, from which each attempt scans the canopy."""
 
-    def waypoints(self) -> list[tuple[np.ndarray, str]]:
+    def waypoints(self) -> list[Waypoint | list[Waypoint]]:
         return [(self.drivers.motion.named_pose("home"), "joint")]
 
 

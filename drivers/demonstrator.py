@@ -41,6 +41,8 @@ class ScriptedDemonstrator:
     """Pre-grasp → in along the approach axis → close, as an H×7 chunk of base-frame displacements.
 
     ``speed`` (m/s) and ``rot_speed`` (rad/s) bound the motion per action at ``control_rate``;
+    within ``slow_zone`` (m) of the grasp point it comes in at ``final_speed``, as a person does when
+    the fingers reach the leaves around the fruit (a fast hand pushes leaves into the fruit);
     ``standoff`` is the pre-grasp distance before the harvest point; ``grasp_depth`` how far past the
     harvest point (into the fruit body, along the axis) the TCP goes before closing, about the fruit
     radius; ``align_tolerance`` the lateral error under which the gripper comes in; ``noise`` the
@@ -50,11 +52,13 @@ class ScriptedDemonstrator:
     name = "scripted-demonstrator"
 
     def __init__(self, chunk_size: int = 100, control_rate: float = 12.0, speed: float = 0.08,
-                 rot_speed: float = 0.8, standoff: float = 0.10, grasp_depth: float = 0.035,
+                 rot_speed: float = 0.8, final_speed: float = 0.03, slow_zone: float = 0.08,
+                 standoff: float = 0.10, grasp_depth: float = 0.035,
                  align_tolerance: float = 0.01, close_tolerance: float = 0.006, noise: float = 0.0,
                  seed: int | None = None) -> None:
         self.chunk_size, self.control_rate = chunk_size, control_rate
         self.step, self.rot_step = speed / control_rate, rot_speed / control_rate
+        self.final_step, self.slow_zone = final_speed / control_rate, slow_zone
         self.standoff, self.grasp_depth = standoff, grasp_depth
         self.align_tolerance, self.close_tolerance, self.noise = align_tolerance, close_tolerance, noise
         self.seed = seed
@@ -78,7 +82,9 @@ class ScriptedDemonstrator:
         for i in range(self.chunk_size):
             coming_in = coming_in or self._on_line(p, P, axis, self.align_tolerance)
             closing = closing or np.linalg.norm(goal - p) <= self.close_tolerance
-            delta = np.zeros(3) if closing else self._towards(p, goal if coming_in else pre)
+            target = goal if coming_in else pre
+            step = self.final_step if coming_in and np.linalg.norm(goal - p) <= self.slow_zone else self.step
+            delta = np.zeros(3) if closing else self._towards(p, target, step)
             if self.noise > 0 and not closing:
                 delta = delta + self.rng.normal(0.0, self.noise, 3)
             d_rot = self._rotation_towards(R, R_goal)
@@ -93,10 +99,11 @@ class ScriptedDemonstrator:
         along = rel @ axis
         return np.linalg.norm(rel - along * axis) <= tolerance and along >= -self.standoff - tolerance
 
-    def _towards(self, p: np.ndarray, target: np.ndarray) -> np.ndarray:
+    @staticmethod
+    def _towards(p: np.ndarray, target: np.ndarray, step: float) -> np.ndarray:
         delta = target - p
         n = np.linalg.norm(delta)
-        return delta if n <= self.step else delta * (self.step / n)
+        return delta if n <= step else delta * (step / n)
 
     def _rotation_towards(self, R: np.ndarray, R_goal: np.ndarray) -> np.ndarray:
         r = matrix_to_rotvec(R_goal @ R.T)

@@ -102,7 +102,7 @@ trees:
         name: Deliver
         memory: true
         children:
-          - Retract: {distance: $retract_distance, to_home: false}
+          - Retract: {distance: $retract_distance}
           - MoveToBin
           - Release
           - RecordAttempt: {outcome: success}

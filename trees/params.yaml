@@ -26,6 +26,6 @@ params:
   attempt_budget: 10.0  # policy phase of one attempt, s (run clock)
   max_attempts: 30      # attempts per episode
   max_duration: 900.0   # episode budget, s (run clock)
-  retract_distance: 0.12  # pull-back along the tool axis, m
+  retract_distance: 0.40  # pull-back along the tool axis (stops at the home pose's distance from the base), m
   backoff_distance: 0.08  # back-off before a rescan, m
   reacquire_radius: 0.05  # distance within which a rescan finds the held target again, m
