@@ -51,3 +51,35 @@ def test_the_same_seed_gives_the_same_attempts(library, tmp_path):
 def test_the_presets_are_harvested_with_at_least_90_percent_success(library, tmp_path, layout):
     report, _ = sim_run(library, tmp_path, layout=layout)
     assert report.attempts and report.summary["success_rate"] >= 0.9, report.attempts
+
+
+class ExplodingAfterOneChunk:
+    """The scripted demonstrator for one chunk, then a NaN chunk, then an exception."""
+
+    name = "faulty"
+
+    def __init__(self, inner):
+        self.inner, self.calls = inner, 0
+
+    def reset(self):
+        self.inner.reset()
+
+    def predict(self, rgb, x_t, e_t):
+        self.calls += 1
+        if self.calls == 2:
+            return np.full((100, 7), np.nan)
+        if self.calls > 2:
+            raise RuntimeError("policy crashed")
+        return self.inner.predict(rgb, x_t, e_t)
+
+
+def test_a_nan_chunk_fails_the_attempt_and_a_crash_halts_with_the_arm_at_rest(library, tmp_path):
+    profile = load_profile("sim")
+    drivers = profile.build()
+    drivers.policy = ExplodingAfterOneChunk(drivers.policy)
+    report = run_tree(library, "harvest", drivers, out_dir=tmp_path)
+    assert report.attempts[0]["failure_reason"] == "policy returned NaN/inf actions"
+    assert report.error is not None and report.error.path.endswith("/Cycle/QueryPolicy")
+    assert drivers.arm.stopped
+    assert np.abs(drivers.arm.joint_velocities()).max() < 0.05
+    assert check_limits(dict(np.load(tmp_path / "trace.npz"))) == []
