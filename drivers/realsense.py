@@ -17,6 +17,8 @@ pyrealsense2 is imported on first use, so importing this module never fails on a
 from __future__ import annotations
 
 import logging
+import math
+import time
 from pathlib import Path
 from types import ModuleType, TracebackType
 from typing import Any
@@ -27,6 +29,9 @@ from harvest_bt.drivers.interfaces import Clock
 from harvest_bt.types import RGBDFrame
 
 log = logging.getLogger(__name__)
+
+_Offers = dict[tuple[Any, Any], set[tuple[int, int, int]]]
+"""(stream, format) → the (width, height, fps) modes a device offers it in."""
 
 
 class RealSenseError(RuntimeError):
@@ -50,9 +55,9 @@ def _one_line(err: BaseException) -> str:
     return " ".join(str(err).split())
 
 
-def _stream_offers(device: Any) -> dict[tuple[Any, Any], set[tuple[int, int, int]]]:
-    """Every (stream, format) the device offers, mapped to its (width, height, fps) modes."""
-    offers: dict[tuple[Any, Any], set[tuple[int, int, int]]] = {}
+def _stream_offers(device: Any) -> _Offers:
+    """Every video (stream, format) the device offers, with its modes."""
+    offers: _Offers = {}
     for sensor in device.query_sensors():
         for profile in sensor.get_stream_profiles():
             if profile.is_video_stream_profile():
@@ -62,7 +67,7 @@ def _stream_offers(device: Any) -> dict[tuple[Any, Any], set[tuple[int, int, int
     return offers
 
 
-def _describe_offers(rs: ModuleType, offers: dict[tuple[Any, Any], set[tuple[int, int, int]]]) -> str:
+def _describe_offers(rs: ModuleType, offers: _Offers) -> str:
     """The colour and depth modes on offer, compactly, for an error message."""
     parts = []
     for (stream, fmt), modes in sorted(offers.items(), key=lambda item: str(item[0])):
@@ -73,15 +78,16 @@ def _describe_offers(rs: ModuleType, offers: dict[tuple[Any, Any], set[tuple[int
 
 
 class RealSenseCamera:
-    """A RealSense RGB-D camera (D405 by default expectations) or a recording of one.
+    """A RealSense RGB-D camera (a D405 on the harvester) or a recording of one.
 
-    ``serial`` picks a connected device (default: the first one found); ``bag`` plays a recording
-    instead, once (no repeat), in non-real-time mode unless ``realtime_playback`` (then frames the
-    caller is too slow for are dropped, as with a live camera). Colour is streamed as rgb8, or as
-    bgr8 converted to RGB when that is all a recording holds; depth as z16, both at
-    ``width``×``height``@``fps``. ``align_to_color`` reprojects depth into the colour image, so the
-    frame's K holds for both; without it depth keeps the depth stream's own geometry. ``clock``,
-    when given, stamps frames with ``clock.now()`` instead of the camera's timestamps.
+    ``serial`` picks a connected device (default: the first one found, whose serial ``serial``
+    then holds). ``bag`` plays a recording instead, once (no repeat) and in non-real-time mode,
+    so every recorded frame comes back however slow the caller; ``realtime_playback`` replays at
+    the recorded pace and drops what the caller is too slow for, as a live camera does. Colour is
+    streamed as rgb8, or as bgr8 converted to RGB when that is all a recording holds; depth as
+    z16; both at ``width``×``height``@``fps``. ``align_to_color`` reprojects depth into the colour
+    image, so the frame's K holds for both; without it depth keeps the depth stream's geometry.
+    ``clock``, when given, stamps frames with ``clock.now()`` instead of the camera's timestamps.
 
     The pipeline starts on the first :meth:`capture` or on :meth:`start`. After the last frame of a
     recording, :meth:`capture` returns None and :attr:`exhausted` is True.
@@ -114,6 +120,7 @@ class RealSenseCamera:
         self._bgr = False
         self._K: np.ndarray | None = None
         self._depth_scale: float | None = None
+        self._last_ms = (-math.inf, -math.inf)  # colour, depth timestamps last delivered
 
     # -- lifecycle ---------------------------------------------------------------------------
 
@@ -122,40 +129,40 @@ class RealSenseCamera:
         if self._pipeline is not None:
             return
         rs = self._rs = _import_pyrealsense2()
-        pipeline = rs.pipeline()
         config = rs.config()
         if self.bag is not None:
-            self._select_recording(config)
+            context, device = self._open_recording(rs, config)
         else:
-            self._select_device(rs, config)
+            context, device = self._open_device(rs, config)
         source = self._source_name()
-        try:
-            resolved = config.resolve(rs.pipeline_wrapper(pipeline))
-        except RuntimeError as err:
-            raise RealSenseError(f"cannot open {source}: {_one_line(err)}") from None
-        offers = _stream_offers(resolved.get_device())
+        offers = _stream_offers(device)
         color_format = self._pick_color_format(rs, offers, source)
         self._bgr = color_format == rs.format.bgr8
         config.enable_stream(rs.stream.color, self.width, self.height, color_format, self.fps)
         config.enable_stream(rs.stream.depth, self.width, self.height, rs.format.z16, self.fps)
+        # The pipeline streams the device opened here, so a playback is already set up (paused, in
+        # the requested timing mode) when its sensors start.
+        pipeline = rs.pipeline(context)
+        pipeline.set_device(device)
         try:
             profile = pipeline.start(config)
         except RuntimeError as err:
             raise RealSenseError(f"cannot start {source}: {_one_line(err)}") from None
         try:
-            device = profile.get_device()
             self._depth_scale = float(device.first_depth_sensor().get_depth_scale())
             intr = profile.get_stream(rs.stream.color).as_video_stream_profile().get_intrinsics()
         except RuntimeError as err:
             pipeline.stop()
-            raise RealSenseError(f"{source} gives no depth scale or colour intrinsics: {_one_line(err)}") from None
+            reason = _one_line(err)
+            raise RealSenseError(f"{source}: no depth scale or colour intrinsics: {reason}") from None
         self._K = np.array([[intr.fx, 0.0, intr.ppx], [0.0, intr.fy, intr.ppy], [0.0, 0.0, 1.0]])
+        self._align = rs.align(rs.stream.color) if self.align_to_color else None
+        self._last_ms = (-math.inf, -math.inf)
+        self.exhausted = False
+        self._pipeline = pipeline
         if device.is_playback():
             self._playback = device.as_playback()
-            self._playback.set_real_time(self.realtime_playback)
-        self._align = rs.align(rs.stream.color) if self.align_to_color else None
-        self._pipeline = pipeline
-        self.exhausted = False
+            self._playback.resume()
         log.info(
             "RealSense %s started: %dx%d@%d, colour %s, depth scale %g m, K=%s",
             source, self.width, self.height, self.fps, "bgr8" if self._bgr else "rgb8",
@@ -163,7 +170,10 @@ class RealSenseCamera:
         )
 
     def stop(self) -> None:
-        """Stop streaming and release the device; safe to call repeatedly. A later capture restarts."""
+        """Stop streaming and release the device; safe to call repeatedly.
+
+        :meth:`start` opens it again: a recording then plays from its first frame.
+        """
         if self._pipeline is None:
             return
         pipeline, self._pipeline, self._playback, self._align = self._pipeline, None, None, None
@@ -200,28 +210,46 @@ class RealSenseCamera:
     # -- frames ------------------------------------------------------------------------------
 
     def capture(self) -> RGBDFrame | None:
-        """The next RGB-D frame, or None when it is lost (timeout, missing stream) or a recording ended."""
+        """The next RGB-D frame, or None when it is lost (timeout, missing stream) or a recording ended.
+
+        The pipeline also hands out framesets that pair a new frame of one stream with the last
+        frame of the other (whenever a frame arrives before its partner): a frameset holding a frame
+        already delivered is passed over, within the timeout, so every frame comes once and a
+        playback yields each recorded colour/depth pair.
+        """
         if self.exhausted:
             return None
         self.start()
-        ok, frames = self._pipeline.try_wait_for_frames(self.timeout_ms)
-        if not ok:
-            if self._playback is not None and self._playback.current_status() == self._rs.playback_status.stopped:
-                self.exhausted = True
-                log.info("RealSense recording %s: no more frames", self.bag)
-            else:
-                log.warning("RealSense: no frames within %d ms (frame lost)", self.timeout_ms)
-            return None
+        rs = self._rs
+        deadline = time.monotonic() + self.timeout_ms / 1000.0
+        while True:
+            remaining_ms = int((deadline - time.monotonic()) * 1000.0)
+            ok, frames = (False, None)
+            if remaining_ms > 0:
+                ok, frames = self._pipeline.try_wait_for_frames(remaining_ms)
+            if not ok:
+                playback = self._playback
+                if playback is not None and playback.current_status() == rs.playback_status.stopped:
+                    self.exhausted = True
+                    log.info("RealSense recording %s: no more frames", self.bag)
+                else:
+                    log.warning("RealSense: no new frames within %d ms (frame lost)", self.timeout_ms)
+                return None
+            color, depth = frames.get_color_frame(), frames.get_depth_frame()
+            if not color or not depth:
+                missing = "colour" if not color else "depth"
+                log.warning("RealSense: frameset without %s (frame lost)", missing)
+                return None
+            color_ms, depth_ms = color.get_timestamp(), depth.get_timestamp()
+            if color_ms > self._last_ms[0] and depth_ms > self._last_ms[1]:
+                break
+        self._last_ms = (color_ms, depth_ms)
         if self._align is not None:
-            frames = self._align.process(frames)
-        color, depth = frames.get_color_frame(), frames.get_depth_frame()
-        if not color or not depth:
-            log.warning("RealSense: frameset without %s (frame lost)", "colour" if not color else "depth")
-            return None
+            depth = self._align.process(frames).get_depth_frame()
         rgb = np.asanyarray(color.get_data())
         rgb = rgb[..., ::-1].copy() if self._bgr else rgb.copy()
         metres = np.asanyarray(depth.get_data()).astype(np.float32) * np.float32(self._depth_scale)
-        stamp = self.clock.now() if self.clock is not None else color.get_timestamp() / 1000.0
+        stamp = self.clock.now() if self.clock is not None else color_ms / 1000.0
         return RGBDFrame(rgb=rgb, depth=metres, K=self._K.copy(), stamp=float(stamp))
 
     # -- opening -----------------------------------------------------------------------------
@@ -232,30 +260,44 @@ class RealSenseCamera:
             return f"recording {self.bag}"
         return f"device {self.serial}" if self.serial else "device"
 
-    def _select_recording(self, config: Any) -> None:
-        """Point ``config`` at the recording, failing clearly when the file is not there."""
+    def _open_recording(self, rs: ModuleType, config: Any) -> tuple[Any, Any]:
+        """Load the recording into a fresh context as a paused playback device.
+
+        Paused, because a playback starts reading when its first sensor starts: frames of a sensor
+        the pipeline has not started yet would be lost. In the requested timing mode from the
+        outset, because a real-time playback drops frames the consumer is not waiting for.
+        ``repeat_playback=False`` on the config stops the pipeline from rewinding at the end.
+        """
         if not self.bag.is_file():
             raise RealSenseError(f"RealSense recording not found: {self.bag}")
+        context = rs.context()
+        try:
+            device = context.load_device(str(self.bag))
+        except RuntimeError as err:
+            raise RealSenseError(f"cannot open recording {self.bag}: {_one_line(err)}") from None
+        playback = device.as_playback()
+        playback.set_real_time(self.realtime_playback)
+        playback.pause()
         config.enable_device_from_file(str(self.bag), repeat_playback=False)
+        return context, device
 
-    def _select_device(self, rs: ModuleType, config: Any) -> None:
-        """Point ``config`` at the requested (or first) connected device, failing clearly when absent."""
-        found = {
-            dev.get_info(rs.camera_info.serial_number): dev.get_info(rs.camera_info.name)
-            for dev in rs.context().query_devices()
-        }
-        connected = ", ".join(f"{s} ({name})" for s, name in found.items()) or "none"
-        if not found:
+    def _open_device(self, rs: ModuleType, config: Any) -> tuple[Any, Any]:
+        """The requested (or first) connected device, failing clearly when it is absent."""
+        context = rs.context()
+        devices = {dev.get_info(rs.camera_info.serial_number): dev for dev in context.query_devices()}
+        if not devices:
             wanted = f" with serial {self.serial}" if self.serial else ""
             raise RealSenseError(f"no RealSense device{wanted} found; connected: none")
-        if self.serial is not None and self.serial not in found:
-            raise RealSenseError(f"RealSense device with serial {self.serial} not found; connected: {connected}")
-        self.serial = self.serial or next(iter(found))
+        if self.serial is not None and self.serial not in devices:
+            connected = ", ".join(f"{s} ({d.get_info(rs.camera_info.name)})" for s, d in devices.items())
+            raise RealSenseError(
+                f"RealSense device with serial {self.serial} not found; connected: {connected}"
+            )
+        self.serial = self.serial or next(iter(devices))
         config.enable_device(self.serial)
+        return context, devices[self.serial]
 
-    def _pick_color_format(
-        self, rs: ModuleType, offers: dict[tuple[Any, Any], set[tuple[int, int, int]]], source: str
-    ) -> Any:
+    def _pick_color_format(self, rs: ModuleType, offers: _Offers, source: str) -> Any:
         """rgb8 if offered at the requested mode, else bgr8, with z16 depth; else a clear error."""
         mode = (self.width, self.height, self.fps)
         if mode in offers.get((rs.stream.depth, rs.format.z16), set()):

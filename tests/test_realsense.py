@@ -1,0 +1,307 @@
+"""RealSense driver against recordings made here, without hardware.
+
+Each recording is made at run time from a pyrealsense2 software device (a depth sensor and a colour
+sensor with known intrinsics, a depth→colour extrinsic and depth units of 0.0001 m, like a D405)
+through ``rs.recorder``, then played back through :class:`RealSenseCamera`. librealsense 2.59
+records ROS2 ``.db3`` files only (``rs.recorder`` rejects a ``.bag`` name), so the recordings are
+``.db3``; the driver plays legacy ROS1 ``.bag`` files through the same call.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rs = pytest.importorskip(
+    "pyrealsense2", reason="pyrealsense2 cannot be imported (is libusb-1.0-0 installed?)"
+)
+
+from harvest_bt.drivers.interfaces import Camera  # noqa: E402
+from harvest_bt.drivers.realsense import RealSenseCamera, RealSenseError  # noqa: E402
+
+W, H, FPS = 640, 480, 30
+N_FRAMES = 5
+DEPTH_UNITS = 0.0001  # metres per unit, as on a D405: 5000 units = 0.5 m (5 m if read as mm)
+Z_UNITS = 5000
+Z_M = 0.5
+COLOR_K = (386.0, 385.5, 321.25, 239.75)  # fx, fy, ppx, ppy
+DEPTH_K = (420.0, 420.0, 318.0, 242.0)
+T_DEPTH_TO_COLOR = (0.01, 0.0, 0.0)  # metres
+HOLE = (slice(200, 280), slice(280, 360))  # depth pixels with no depth (rows, columns)
+T0_MS = 1000.0
+TIMEOUT_MS = 300  # how long capture() waits before deciding a recording has ended
+
+
+def _intrinsics(fx: float, fy: float, ppx: float, ppy: float) -> rs.intrinsics:
+    intr = rs.intrinsics()
+    intr.width, intr.height = W, H
+    intr.fx, intr.fy, intr.ppx, intr.ppy = fx, fy, ppx, ppy
+    intr.model = rs.distortion.none
+    intr.coeffs = [0.0] * 5
+    return intr
+
+
+def _stream(kind: rs.stream, uid: int, fmt: rs.format, bpp: int, intr: rs.intrinsics) -> rs.video_stream:
+    stream = rs.video_stream()
+    stream.type, stream.index, stream.uid = kind, 0, uid
+    stream.width, stream.height, stream.fps = W, H, FPS
+    stream.bpp, stream.fmt, stream.intrinsics = bpp, fmt, intr
+    return stream
+
+
+def depth_units_image() -> np.ndarray:
+    """The injected z16 image: Z_UNITS everywhere but a hole of zeros."""
+    depth = np.full((H, W), Z_UNITS, np.uint16)
+    depth[HOLE] = 0
+    return depth
+
+
+def rgb_image(n: int) -> np.ndarray:
+    """Frame n's colour in RGB order: distinct channels, a left/right split, n in the blue channel."""
+    rgb = np.empty((H, W, 3), np.uint8)
+    rgb[..., 0] = 200
+    rgb[..., 1] = 100
+    rgb[:, W // 2 :, 1] = 50
+    rgb[..., 2] = 10 + n
+    return rgb
+
+
+def record(path: Path, color_format: rs.format = rs.format.rgb8) -> Path:
+    """Record N_FRAMES synchronised depth + colour frames from a software device to ``path``.
+
+    The sensors are opened and started through the recorder's own sensor wrappers (that is what
+    records); frames are injected into the software sensors. The file is complete once the
+    recorder and its sensors are released.
+    """
+    device = rs.software_device()
+    device.register_info(rs.camera_info.name, "Software D405")
+    device.register_info(rs.camera_info.serial_number, "000000000405")
+    depth_sensor = device.add_sensor("Stereo Module")
+    color_sensor = device.add_sensor("RGB Camera")
+    # A software sensor supports no option until registered; set_option(depth_units) would raise.
+    depth_sensor.add_read_only_option(rs.option.depth_units, DEPTH_UNITS)
+    depth_stream = _stream(rs.stream.depth, 0, rs.format.z16, 2, _intrinsics(*DEPTH_K))
+    color_stream = _stream(rs.stream.color, 1, color_format, 3, _intrinsics(*COLOR_K))
+    depth_profile = rs.video_stream_profile(depth_sensor.add_video_stream(depth_stream))
+    color_profile = rs.video_stream_profile(color_sensor.add_video_stream(color_stream))
+    extrinsics = rs.extrinsics()
+    extrinsics.rotation = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+    extrinsics.translation = list(T_DEPTH_TO_COLOR)
+    depth_profile.register_extrinsics_to(color_profile, extrinsics)
+
+    recorder = rs.recorder(str(path), device)
+    rec_depth, rec_color = recorder.query_sensors()
+    recorded = threading.Semaphore(0)
+    rec_depth.open(depth_profile)
+    rec_color.open(color_profile)
+    rec_depth.start(lambda frame: recorded.release())
+    rec_color.start(lambda frame: recorded.release())
+    depth = depth_units_image()
+    for n in range(N_FRAMES):
+        time.sleep(1.0 / FPS)  # a camera's pace: real-time playback replays the recorder's clock
+        color = rgb_image(n)
+        if color_format == rs.format.bgr8:
+            color = np.ascontiguousarray(color[..., ::-1])
+        streams = ((depth_sensor, depth_profile, depth, 2), (color_sensor, color_profile, color, 3))
+        for sensor, profile, pixels, bpp in streams:
+            frame = rs.software_video_frame()
+            frame.pixels, frame.bpp, frame.stride = pixels, bpp, W * bpp
+            frame.timestamp = T0_MS + n * 1000.0 / FPS
+            frame.domain = rs.timestamp_domain.hardware_clock
+            frame.frame_number = n
+            frame.profile = profile
+            if sensor is depth_sensor:
+                frame.depth_units = DEPTH_UNITS
+            sensor.on_video_frame(frame)
+    for _ in range(2 * N_FRAMES):
+        assert recorded.acquire(timeout=5), "the recorder did not pass every injected frame on"
+    for sensor in (rec_depth, rec_color):
+        sensor.stop()
+        sensor.close()
+    del rec_depth, rec_color, recorder
+    assert path.stat().st_size > 0
+    return path
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory) -> Path:
+    return record(tmp_path_factory.mktemp("rs") / "software_d405.db3")
+
+
+def play(path: Path, **kwargs) -> tuple[RealSenseCamera, list]:
+    """The frames of a recording (a lost frame, None, is left out), and the camera at its end."""
+    camera = RealSenseCamera(bag=path, timeout_ms=TIMEOUT_MS, **kwargs)
+    frames = []
+    for _ in range(4 * N_FRAMES):
+        frame = camera.capture()
+        if camera.exhausted:
+            break
+        if frame is not None:
+            frames.append(frame)
+    assert camera.exhausted
+    return camera, frames
+
+
+def colour_pixel_of(u_d: float, v_d: float) -> tuple[float, float]:
+    """Where depth pixel (u_d, v_d) at Z_M lands in the colour image (pinhole, DEPTH_K → COLOR_K)."""
+    fx_d, fy_d, ppx_d, ppy_d = DEPTH_K
+    fx_c, fy_c, ppx_c, ppy_c = COLOR_K
+    x = (u_d - ppx_d) / fx_d * Z_M + T_DEPTH_TO_COLOR[0]
+    y = (v_d - ppy_d) / fy_d * Z_M + T_DEPTH_TO_COLOR[1]
+    return fx_c * x / Z_M + ppx_c, fy_c * y / Z_M + ppy_c
+
+
+def test_playback_gives_aligned_metric_frames(recording):
+    """Every recorded frame once, in order: RGB as injected, depth in metres from the recorded
+    unit and aligned to colour, K of the colour stream, stamps in seconds; then exhaustion."""
+    camera, frames = play(recording)
+    assert isinstance(camera, Camera)
+    assert len(frames) == N_FRAMES
+    assert camera.exhausted and camera.capture() is None
+    assert camera.depth_scale == pytest.approx(DEPTH_UNITS)
+    fx, fy, ppx, ppy = COLOR_K
+    K = np.array([[fx, 0, ppx], [0, fy, ppy], [0, 0, 1]])
+    np.testing.assert_allclose(camera.intrinsics, K)
+
+    for n, frame in enumerate(frames):
+        assert frame.rgb.dtype == np.uint8 and frame.rgb.shape == (H, W, 3)
+        assert frame.depth.dtype == np.float32 and frame.depth.shape == (H, W)
+        np.testing.assert_array_equal(frame.rgb, rgb_image(n))
+        np.testing.assert_allclose(frame.K, K)
+        assert frame.stamp == pytest.approx((T0_MS + n * 1000.0 / FPS) / 1000.0)
+        # Depth in metres from the recorded unit (0.5 m, not 5 m), and only 0 where there is none.
+        assert np.unique(frame.depth).tolist() == [0.0, pytest.approx(Z_M)]
+
+    # Alignment reprojected depth into the colour view: the hole moved and shrank to where the
+    # pinhole model puts it, and the colour border, outside the narrower depth view, has no depth.
+    depth = frames[0].depth
+    rows, cols = np.nonzero(depth[100:380, 200:440] == 0)
+    u0, v0 = colour_pixel_of(HOLE[1].start, HOLE[0].start)
+    u1, v1 = colour_pixel_of(HOLE[1].stop, HOLE[0].stop)
+    assert cols.mean() + 200 == pytest.approx((u0 + u1) / 2 - 0.5, abs=1.0)
+    assert rows.mean() + 100 == pytest.approx((v0 + v1) / 2 - 0.5, abs=1.0)
+    assert np.ptp(cols) + 1 == pytest.approx(u1 - u0, abs=2.0)
+    assert np.ptp(rows) + 1 == pytest.approx(v1 - v0, abs=2.0)
+    assert not depth[:, 0].any() and not depth[:, -1].any()
+    camera.stop()
+    camera.stop()
+
+
+def test_unaligned_depth_is_the_recorded_image_in_metres(recording):
+    """Without alignment depth is the injected image times the recorded unit, zeros and all."""
+    camera, frames = play(recording, align_to_color=False)
+    camera.stop()
+    assert len(frames) == N_FRAMES
+    expected = depth_units_image().astype(np.float32) * np.float32(DEPTH_UNITS)
+    for frame in frames:
+        np.testing.assert_array_equal(frame.depth, expected)
+
+
+def test_bgr8_recording_comes_back_as_rgb(tmp_path):
+    """A recording that holds bgr8 colour only is streamed as such and handed out as RGB."""
+    camera, frames = play(record(tmp_path / "bgr.db3", rs.format.bgr8))
+    camera.stop()
+    assert len(frames) == N_FRAMES
+    for n, frame in enumerate(frames):
+        np.testing.assert_array_equal(frame.rgb, rgb_image(n))
+
+
+def test_clock_stamps_and_context_manager(recording):
+    """A given clock stamps the frames; ``with`` starts the camera and stops it."""
+    class Tick:
+        def __init__(self) -> None:
+            self.t = 100.0
+
+        def now(self) -> float:
+            self.t += 0.5
+            return self.t
+
+    with RealSenseCamera(bag=recording, timeout_ms=TIMEOUT_MS, clock=Tick()) as camera:
+        assert camera.depth_scale == pytest.approx(DEPTH_UNITS)
+        stamps = [camera.capture().stamp for _ in range(3)]
+    assert stamps == [100.5, 101.0, 101.5]
+    camera.stop()
+
+
+def test_missing_and_unreadable_recordings_are_named(tmp_path):
+    missing = tmp_path / "nowhere.db3"
+    with pytest.raises(RealSenseError, match="not found: .*nowhere.db3"):
+        RealSenseCamera(bag=missing).capture()
+    junk = tmp_path / "junk.db3"
+    junk.write_bytes(b"not a recording" * 64)
+    with pytest.raises(RealSenseError, match="cannot open recording .*junk.db3") as err:
+        RealSenseCamera(bag=junk).start()
+    assert "\n" not in str(err.value)
+
+
+def test_unavailable_resolution_lists_what_is_there(recording):
+    """Asking for a mode the recording lacks fails before streaming and says what it has."""
+    with pytest.raises(RealSenseError, match=r"no rgb8/bgr8 colour and z16 depth at 1280x720@30") as err:
+        RealSenseCamera(bag=recording, width=1280, height=720).start()
+    assert "color rgb8: 640x480@30" in str(err.value) and "depth z16: 640x480@30" in str(err.value)
+
+
+def test_properties_need_a_started_camera(recording):
+    camera = RealSenseCamera(bag=recording)
+    with pytest.raises(RealSenseError, match="not started"):
+        camera.intrinsics
+
+
+def test_restart_replays_a_recording_from_its_first_frame(recording):
+    """stop() then start() reopens a played-out recording at its first frame."""
+    camera, frames = play(recording)
+    camera.stop()
+    camera.start()
+    assert not camera.exhausted
+    again = camera.capture()
+    camera.stop()
+    assert again.stamp == frames[0].stamp
+    np.testing.assert_array_equal(again.rgb, frames[0].rgb)
+
+
+def test_realtime_playback_keeps_the_recorded_pace(recording):
+    """Real-time playback takes as long as the recording; whatever it keeps comes in order."""
+    start = time.monotonic()
+    camera, frames = play(recording, realtime_playback=True)
+    elapsed = time.monotonic() - start - TIMEOUT_MS / 1000.0  # less the wait that found the end
+    camera.stop()
+    assert elapsed >= 0.8 * (N_FRAMES - 1) / FPS
+    stamps = [frame.stamp for frame in frames]
+    assert stamps and stamps == sorted(set(stamps))
+    recorded = [(T0_MS + n * 1000.0 / FPS) / 1000.0 for n in range(N_FRAMES)]
+    assert all(min(abs(stamp - r) for r in recorded) < 1e-6 for stamp in stamps)
+
+
+def _connected_serials() -> list[str]:
+    return [d.get_info(rs.camera_info.serial_number) for d in rs.context().query_devices()]
+
+
+def test_unknown_serial_is_a_one_line_error():
+    """A serial that is not connected fails up front, naming it and what is connected."""
+    with pytest.raises(RealSenseError, match="serial 123 .*connected: ") as err:
+        RealSenseCamera(serial="123").start()
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.skipif(bool(_connected_serials()), reason="a RealSense device is connected")
+def test_no_device_is_a_one_line_error():
+    with pytest.raises(RealSenseError, match="^no RealSense device found; connected: none$"):
+        RealSenseCamera().capture()
+
+
+def test_module_imports_and_explains_without_pyrealsense2():
+    """With pyrealsense2 unimportable the module still imports and start() says what to install."""
+    script = (
+        "import sys; sys.modules['pyrealsense2'] = None\n"
+        "from harvest_bt.drivers.realsense import RealSenseCamera, RealSenseError\n"
+        "try:\n    RealSenseCamera().start()\n"
+        "except RealSenseError as err:\n    print(err)\n"
+    )
+    run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    assert "libusb-1.0-0" in run.stdout and "pyrealsense2" in run.stdout
