@@ -1,4 +1,4 @@
-"""The `harvest-bt` command line: list, validate, show, run and export named trees.
+"""The `harvest-bt` command line: list, validate, show, run and export named trees; collect demonstrations.
 
 Bad input ends with one line per problem on stderr and exit code 2, never a traceback; a fault
 while a tree runs ends with the arm stopped, the dumps written and exit code 1.
@@ -178,6 +178,21 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_collect(args: argparse.Namespace) -> int:
+    from harvest_bt.learning.collect import collect
+
+    options = {"overwrite": args.overwrite}
+    if args.image_shape:
+        options["image_shape"] = tuple(args.image_shape)
+    try:
+        report = collect(Path(args.out), args.episodes, seed=args.seed, resume=not args.no_resume,
+                         progress=True, **options)
+    except (FileExistsError, ValueError) as err:
+        raise UsageError(str(err)) from err
+    print(report.format())
+    return 130 if report.interrupted else (0 if report.complete else EXIT_FAULT)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script."""
     parser = build_parser()
@@ -246,6 +261,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-ticks", type=int, default=200_000)
     p.add_argument("-v", "--verbose", action="store_true")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("collect", help="record demonstrations with the scripted demonstrator (LeRobotDataset v3)")
+    p.add_argument("--episodes", type=int, required=True, help="demonstrations to keep (failed ones are dropped)")
+    p.add_argument("--out", required=True, help="dataset directory (resumed if it exists)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the generated layouts")
+    p.add_argument("--no-resume", action="store_true", help="refuse an existing dataset instead of continuing it")
+    p.add_argument("--overwrite", action="store_true", help="delete an existing dataset first")
+    p.add_argument("--image-shape", type=int, nargs=2, metavar=("H", "W"), help="recorded image size (default 96 128)")
+    p.set_defaults(func=cmd_collect)
     return parser
 
 

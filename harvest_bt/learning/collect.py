@@ -1,0 +1,486 @@
+"""Demonstration collection: the scripted demonstrator on varied sim layouts, into a LeRobotDataset (v3).
+
+``collect(out_dir, episodes)`` makes ``episodes`` demonstrations (the paper's 100). Try ``i`` = 0, 1, …
+builds the sim profile on a layout generated from a seed derived from ``(seed, i)`` (never one of the
+four evaluation presets: the paper rehangs the fruit between layouts), runs the ``harvest`` tree with
+``max_attempts: 1`` — one attempt on the fruit the scheduler picks, e_t from the same detector →
+candidates → scheduler → persistence pipeline as at deployment — and records one frame per executed
+policy action (:class:`~.recorder.DemoRecorder`). The attempt becomes one LeRobot episode only when
+the referee scores it a success; failed demos are dropped and counted with their reasons. Tries go on
+until ``episodes`` are kept (or ``max_tries`` tries were made).
+
+Files in ``out_dir`` besides the dataset (LeRobot ignores them):
+
+- ``collect_config.json``: what the collection was made with (seed, tree, profile, overrides,
+  image shape); a resume with other settings is refused, so a dataset is one collection.
+- ``collect_log.jsonl``: one line per try: seed, layout, kept or dropped and why, fruit, φ, frames.
+- ``collect_checkpoint.json``: the state after the last ``finalize()`` (episodes, frames, the next
+  try, ``info.json``/``stats.json`` and the file list). LeRobot only writes the parquet footers in
+  ``finalize()``, so collection finalizes and re-opens (``LeRobotDataset.resume``) every
+  ``checkpoint_every`` kept episodes, and on Ctrl-C/SIGTERM. A resume after a hard kill rolls the
+  dataset back to the checkpoint and redoes the tries after it (same seeds, same demos).
+
+Interrupting (Ctrl-C, SIGTERM) loses only the episode in progress: the dataset is finalized and
+:func:`collect` returns with ``interrupted=True``; ``collect(..., resume=True)`` (the default)
+re-opens it and goes on where it stopped.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import json
+import logging
+import os
+import shutil
+import signal
+import threading
+import time
+from collections import Counter
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .features import DATASET_FEATURES, DEFAULT_IMAGE_SHAPE, FPS, REPO_ID, TASK, USE_VIDEOS, image_shape_of
+from .recorder import DemoRecorder
+
+log = logging.getLogger("harvest_bt.collect")
+
+CONFIG_FILE = "collect_config.json"
+LOG_FILE = "collect_log.jsonl"
+CHECKPOINT_FILE = "collect_checkpoint.json"
+#: dataset parts that are only ever added to between checkpoints (new files after a resume)
+_DATA_DIRS = ("data", "videos", "meta/episodes")
+#: the evaluation presets' generator seeds (drivers/sim/layouts.py); never used for demonstrations
+PRESET_SEEDS = frozenset({11, 23, 37, 41})
+
+OPTIONS = {
+    "image_shape": DEFAULT_IMAGE_SHAPE,   # (H, W) of the recorded wrist images
+    "use_videos": USE_VIDEOS,             # images as AV1 video (True) or PNG in parquet (False)
+    "repo_id": REPO_ID,                   # a local name; nothing is pushed
+    "tree": "harvest",
+    "profile": "sim",
+    "config": None,                       # dict merged into the profile's config (one level deep)
+    "params": None,                       # tree parameter overrides (max_attempts is always 1)
+    "trees": None,                        # extra tree files/dirs, as `--trees`
+    "max_tries": None,                    # tries this call may make; default 2·episodes + 20
+    "checkpoint_every": 10,               # kept episodes between finalize/resume checkpoints
+    "max_ticks": 20_000,                  # per try
+    "overwrite": False,                   # with resume=False: delete an existing dataset in out_dir
+}
+
+
+@dataclass
+class CollectReport:
+    """What one :func:`collect` call did (kept/dropped/frames of this call; totals of the dataset)."""
+
+    kept: int
+    dropped: int
+    reasons: Counter
+    frames: int
+    wall_s: float
+    out_dir: Path | None = None
+    total_episodes: int = 0
+    total_frames: int = 0
+    tries: int = 0
+    resumed_from: int = 0
+    interrupted: bool = False
+    complete: bool = False
+    record_s: float = 0.0
+    episodes_s: list[float] = field(default_factory=list)
+
+    def format(self) -> str:
+        """A few lines for the terminal: kept, dropped and why, the dataset's totals."""
+        per = f", {self.wall_s / self.tries:.1f} s per try" if self.tries else ""
+        lines = [f"kept {self.kept} demonstration(s) ({self.frames} frames), dropped {self.dropped} "
+                 f"in {self.tries} tries, {self.wall_s:.1f} s{per}"]
+        if self.reasons:
+            lines.append("dropped: " + ", ".join(f"{r} ×{n}" for r, n in self.reasons.most_common()))
+        state = "interrupted" if self.interrupted else ("complete" if self.complete else "incomplete (max_tries reached)")
+        lines.append(f"dataset {self.out_dir}: {self.total_episodes} episodes, {self.total_frames} frames"
+                     f"{f' (resumed at {self.resumed_from})' if self.resumed_from else ''}; {state}")
+        return "\n".join(lines)
+
+
+def episode_seed(seed: int, index: int) -> int:
+    """The layout/noise seed of try ``index`` of a collection seeded ``seed`` (never a preset's seed)."""
+    salt = 0
+    while True:
+        words = [int(seed), int(index)] + ([salt] if salt else [])
+        value = int(np.random.SeedSequence(words).generate_state(1, dtype=np.uint32)[0])
+        if value not in PRESET_SEEDS:
+            return value
+        salt += 1
+
+
+# -- files next to the dataset -----------------------------------------------------------------------------
+
+
+def _write_json_atomic(path: Path, data: Any) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
+    os.replace(tmp, path)
+
+
+def _dataset_files(root: Path) -> list[str]:
+    files = []
+    for sub in _DATA_DIRS:
+        d = root / sub
+        if d.is_dir():
+            files += [p.relative_to(root).as_posix() for p in d.rglob("*") if p.is_file()]
+    return sorted(files)
+
+
+def _write_checkpoint(root: Path, next_try: int) -> dict[str, Any]:
+    """Snapshot the (finalized) dataset: counts, info/stats text, and the file list."""
+    info = json.loads((root / "meta" / "info.json").read_text())
+    stats = root / "meta" / "stats.json"
+    state = {"episodes": int(info["total_episodes"]), "frames": int(info["total_frames"]), "next_try": int(next_try),
+             "info": info, "stats": json.loads(stats.read_text()) if stats.exists() else None,
+             "files": _dataset_files(root)}
+    _write_json_atomic(root / CHECKPOINT_FILE, state)
+    return state
+
+
+def _restore_checkpoint(root: Path, state: dict[str, Any]) -> list[str]:
+    """Roll ``root`` back to ``state`` (after a hard kill); returns the files removed."""
+    keep = set(state["files"])
+    removed = [f for f in _dataset_files(root) if f not in keep]
+    for f in removed:
+        (root / f).unlink()
+    for sub in _DATA_DIRS:  # empty folders left behind
+        d = root / sub
+        if d.is_dir():
+            for p in sorted(d.rglob("*"), key=lambda p: len(p.parts), reverse=True):
+                if p.is_dir() and not any(p.iterdir()):
+                    p.rmdir()
+    if (root / "images").is_dir():  # staging PNGs of an episode in progress
+        shutil.rmtree(root / "images")
+    for tmp in root.glob("tmp*"):  # the video encoder's temporary folders
+        if tmp.is_dir():
+            shutil.rmtree(tmp)
+    _write_json_atomic(root / "meta" / "info.json", state["info"])
+    if state["stats"] is None:
+        (root / "meta" / "stats.json").unlink(missing_ok=True)
+    else:
+        _write_json_atomic(root / "meta" / "stats.json", state["stats"])
+    return removed
+
+
+def _read_log(root: Path) -> list[dict[str, Any]]:
+    path = root / LOG_FILE
+    if not path.exists():
+        return []
+    entries = []
+    for line in path.read_text().splitlines():
+        line = line.strip()
+        if line:
+            try:
+                entries.append(json.loads(line))
+            except json.JSONDecodeError:  # a line cut by a hard kill
+                break
+    return entries
+
+
+def _rewrite_log(root: Path, entries: list[dict[str, Any]]) -> None:
+    tmp = root / (LOG_FILE + ".tmp")
+    tmp.write_text("".join(json.dumps(e) + "\n" for e in entries))
+    os.replace(tmp, root / LOG_FILE)
+
+
+# -- interrupts ---------------------------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM (and SIGHUP) raise KeyboardInterrupt while collecting, so the dataset gets finalized."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    old = {}
+    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+        if sig is not None:
+            old[sig] = signal.signal(sig, handler)
+    try:
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+
+@contextlib.contextmanager
+def _interrupts_deferred() -> Iterator[None]:
+    """Hold Ctrl-C/SIGTERM while an episode is written, then raise KeyboardInterrupt after it."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+
+    def handler(signum, frame):
+        caught.append(signum)
+
+    sigs = [signal.SIGINT, signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    old = {sig: signal.signal(sig, handler) for sig in sigs}
+    try:
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+    if caught:
+        raise KeyboardInterrupt(f"signal {caught[0]}")
+
+
+# -- one try --------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class _Try:
+    index: int
+    seed: int
+    layout: str | None = None
+    success: bool = False
+    reason: str | None = None
+    frames: list = field(default_factory=list)
+    attempt: dict[str, Any] | None = None
+    end_reason: str | None = None
+    record_s: float = 0.0
+    wall_s: float = 0.0
+
+
+def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], overrides: dict[str, Any]) -> _Try:
+    from harvest_bt.drivers.profiles import load_profile
+    from harvest_bt.run import run_tree
+
+    t0 = time.perf_counter()
+    result = _Try(index=index, seed=seed)
+    profile = load_profile(settings["profile"])
+    profile.config["layout"] = None  # generated from the seed
+    for key, value in (settings["config"] or {}).items():
+        if isinstance(value, dict) and isinstance(profile.config.get(key), dict):
+            profile.config[key] = {**profile.config[key], **copy.deepcopy(value)}
+        else:
+            profile.config[key] = copy.deepcopy(value)
+    try:
+        drivers = profile.build(seed=seed)
+    except ValueError as err:  # e.g. a generated layout whose fruits do not fit
+        result.reason = f"layout: {err}"
+        result.wall_s = time.perf_counter() - t0
+        return result
+    world = drivers.extras.get("world")
+    layout = getattr(world, "layout", None)
+    result.layout = getattr(layout, "name", None) or f"seed-{seed}"
+    recorder = DemoRecorder(drivers, settings["image_shape"])
+    try:
+        with recorder:
+            report = run_tree(library, settings["tree"], drivers, out_dir=None, overrides=overrides,
+                              max_ticks=settings["max_ticks"])
+    finally:
+        renderer = drivers.extras.get("renderer")
+        if renderer is not None and hasattr(renderer, "close"):
+            renderer.close()
+    result.end_reason = report.end_reason
+    result.record_s = recorder.record_time_s
+    if report.error is not None:
+        result.reason = f"fault: {report.error.error}"
+    elif not report.attempts:
+        result.reason = f"no attempt ({report.end_reason})"
+    else:
+        attempt = report.attempts[0]
+        result.attempt = attempt
+        result.success = bool(attempt.get("success"))
+        if not result.success:
+            result.reason = attempt.get("failure_reason") or "unknown"
+        elif not recorder.frames:
+            result.success, result.reason = False, "no policy action recorded"
+    if result.success:
+        result.frames = recorder.frames
+    result.wall_s = time.perf_counter() - t0
+    return result
+
+
+# -- the collection -------------------------------------------------------------------------------------------
+
+
+def _settings(seed: int, options: dict[str, Any]) -> dict[str, Any]:
+    unknown = set(options) - set(OPTIONS)
+    if unknown:
+        raise TypeError(f"collect(): unknown option(s) {sorted(unknown)} (allowed: {sorted(OPTIONS)})")
+    settings = {**copy.deepcopy(OPTIONS), **options, "seed": int(seed)}
+    shape = tuple(int(v) for v in settings["image_shape"])
+    if len(shape) != 2 or min(shape) <= 0:
+        raise ValueError(f"image_shape must be (height, width), got {settings['image_shape']!r}")
+    settings["image_shape"] = shape
+    if int(settings["checkpoint_every"]) < 1:
+        raise ValueError("checkpoint_every must be ≥ 1")
+    return settings
+
+
+def _identity(settings: dict[str, Any]) -> dict[str, Any]:
+    """What must not change between the sessions of one collection."""
+    return {"seed": settings["seed"], "tree": settings["tree"], "profile": settings["profile"],
+            "config": settings["config"] or {}, "params": settings["params"] or {},
+            "image_shape": list(settings["image_shape"]), "use_videos": bool(settings["use_videos"]),
+            "fps": FPS, "task": TASK}
+
+
+def _open_dataset(out_dir: Path, settings: dict[str, Any], resume: bool):
+    """(dataset in write mode, next try index, episodes already there)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    repo_id = settings["repo_id"]
+    identity = _identity(settings)
+    has_dataset = (out_dir / "meta" / "info.json").exists()
+    if has_dataset and not resume:
+        if not settings["overwrite"]:
+            raise FileExistsError(f"{out_dir} already holds a dataset: resume it, or pass overwrite=True "
+                                  f"to start over (deletes it)")
+        shutil.rmtree(out_dir)
+        has_dataset = False
+    if has_dataset:
+        config_path = out_dir / CONFIG_FILE
+        if not config_path.exists():
+            raise ValueError(f"{out_dir} holds a LeRobot dataset that harvest-bt did not collect (no {CONFIG_FILE})")
+        before = json.loads(config_path.read_text())
+        changed = {k: (before.get(k), v) for k, v in identity.items() if before.get(k) != v}
+        if changed:
+            what = ", ".join(f"{k}: {a!r} → {b!r}" for k, (a, b) in changed.items())
+            raise ValueError(f"{out_dir} was collected with other settings ({what}); resume with the same "
+                             f"settings or start a new dataset")
+        checkpoint_path = out_dir / CHECKPOINT_FILE
+        if not checkpoint_path.exists():
+            raise ValueError(f"{out_dir}: no {CHECKPOINT_FILE}: the collection was stopped before its first "
+                             f"checkpoint; start over (resume=False, overwrite=True)")
+        state = json.loads(checkpoint_path.read_text())
+        info = json.loads((out_dir / "meta" / "info.json").read_text())
+        if (info["total_episodes"], info["total_frames"]) != (state["episodes"], state["frames"]) \
+                or _dataset_files(out_dir) != state["files"]:
+            removed = _restore_checkpoint(out_dir, state)
+            log.warning("%s was not finalized (hard stop): rolled back to the checkpoint at %d episodes "
+                        "(removed %d file(s)); the tries after it are redone", out_dir, state["episodes"], len(removed))
+        entries = [e for e in _read_log(out_dir) if e["try"] < state["next_try"]]
+        _rewrite_log(out_dir, entries)
+        dataset = LeRobotDataset.resume(repo_id, root=out_dir)
+        if image_shape_of(dataset.meta.features) != settings["image_shape"]:  # pragma: no cover - guarded by identity
+            raise ValueError(f"{out_dir}: images are {image_shape_of(dataset.meta.features)}, not {settings['image_shape']}")
+        return dataset, int(state["next_try"]), int(state["episodes"])
+    if out_dir.exists():
+        if any(out_dir.iterdir()):
+            raise FileExistsError(f"{out_dir} exists and is not a harvest-bt dataset; give an empty or new folder")
+        out_dir.rmdir()  # LeRobotDataset.create wants to make the folder itself
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    dataset = LeRobotDataset.create(repo_id=repo_id, fps=FPS,
+                                    features=DATASET_FEATURES(settings["image_shape"], settings["use_videos"]),
+                                    root=out_dir, use_videos=bool(settings["use_videos"]))
+    _write_json_atomic(out_dir / CONFIG_FILE, identity)
+    (out_dir / LOG_FILE).touch()
+    _write_checkpoint(out_dir, next_try=0)
+    return dataset, 0, 0
+
+
+def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, progress: bool = True,
+            **options: Any) -> CollectReport:
+    """Collect demonstrations into the LeRobotDataset at ``out_dir`` until it holds ``episodes``.
+
+    ``resume`` (default) re-opens a dataset already there and goes on from its last try; otherwise an
+    existing dataset is an error (``overwrite=True`` deletes it first). ``progress`` prints one line
+    per try (kept or dropped and why) and, on a terminal, a tqdm bar with the kept/dropped counts. ``options``: see :data:`OPTIONS` (``image_shape``, ``use_videos``,
+    ``repo_id``, ``tree``, ``profile``, ``config``, ``params``, ``trees``, ``max_tries``,
+    ``checkpoint_every``, ``max_ticks``, ``overwrite``). Ctrl-C/SIGTERM stop after finalizing the
+    dataset (the episode in progress is lost) and return with ``interrupted=True``.
+    """
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from tqdm import tqdm
+
+    from harvest_bt.drivers.profiles import load_profile
+    from harvest_bt.tree.loader import TreeLibrary, default_tree_paths
+
+    t_start = time.perf_counter()
+    os.environ.setdefault("SVT_LOG", "1")  # the AV1 encoder's banner per episode: errors only
+    out_dir = Path(out_dir)
+    if int(episodes) < 0:
+        raise ValueError("episodes must be ≥ 0")
+    settings = _settings(seed, options)
+    library = TreeLibrary.load(default_tree_paths() + [Path(p) for p in (settings["trees"] or [])])
+    scope = library.params_of(settings["tree"])
+    profile_params = load_profile(settings["profile"]).params
+    overrides = {k: v for k, v in profile_params.items() if k in scope}
+    overrides.update(settings["params"] or {})
+    overrides["max_attempts"] = 1  # one attempt on one fruit per demonstration
+    library.build(settings["tree"], overrides=overrides)  # bad overrides fail here, before any dataset
+
+    dataset, next_try, have = _open_dataset(out_dir, settings, resume)
+    report = CollectReport(kept=0, dropped=0, reasons=Counter(), frames=0, wall_s=0.0, out_dir=out_dir,
+                           resumed_from=have, total_episodes=have, total_frames=int(dataset.meta.total_frames))
+    max_tries = settings["max_tries"] if settings["max_tries"] is not None else 2 * int(episodes) + 20
+    since_checkpoint = 0
+    bar = tqdm(total=int(episodes), initial=min(have, int(episodes)), unit="demo", dynamic_ncols=True,
+               disable=None if progress else True, desc="collect")  # None: no bar off a terminal, lines still
+    say = bar.write if progress else (lambda s: None)
+    if have:
+        say(f"resuming {out_dir}: {have} episode(s) there, next try {next_try}")
+    try:
+        with _sigterm_as_interrupt():
+            while report.total_episodes < int(episodes) and report.tries < max_tries:
+                index = next_try
+                outcome = _run_try(index, episode_seed(settings["seed"], index), library, settings, overrides)
+                with _interrupts_deferred():
+                    entry = {"try": index, "seed": outcome.seed, "layout": outcome.layout, "kept": outcome.success,
+                             "reason": outcome.reason, "frames": len(outcome.frames), "end_reason": outcome.end_reason,
+                             "fruit_id": (outcome.attempt or {}).get("fruit_id"),
+                             "phi": (outcome.attempt or {}).get("phi"),
+                             "cycle_time_s": (outcome.attempt or {}).get("cycle_time_s"),
+                             "wall_s": round(outcome.wall_s, 3)}
+                    if outcome.success:
+                        for frame in outcome.frames:
+                            dataset.add_frame(frame.to_lerobot(TASK))
+                        dataset.save_episode()
+                        entry["episode_index"] = report.total_episodes
+                        report.kept += 1
+                        report.frames += len(outcome.frames)
+                        report.total_episodes += 1
+                        report.total_frames += len(outcome.frames)
+                        since_checkpoint += 1
+                        bar.update(1)
+                    else:
+                        report.dropped += 1
+                        report.reasons[outcome.reason] += 1
+                    with open(out_dir / LOG_FILE, "a") as fh:
+                        fh.write(json.dumps(entry) + "\n")
+                    next_try = index + 1
+                    report.tries += 1
+                    report.record_s += outcome.record_s
+                    report.episodes_s.append(outcome.wall_s)
+                    phi = entry["phi"]
+                    what = (f"kept as episode {entry['episode_index']}, {entry['frames']} frames" if outcome.success
+                            else f"dropped: {outcome.reason}")
+                    say(f"  try {index:3d} ({outcome.layout}): fruit {entry['fruit_id']}"
+                        f"{'' if phi is None else f', φ={phi:.2f}'}: {what} ({outcome.wall_s:.1f} s)")
+                    bar.set_postfix(kept=report.kept, dropped=report.dropped, refresh=False)
+                    if since_checkpoint >= int(settings["checkpoint_every"]) and report.total_episodes < int(episodes):
+                        dataset.finalize()
+                        _write_checkpoint(out_dir, next_try)
+                        dataset = LeRobotDataset.resume(settings["repo_id"], root=out_dir)
+                        since_checkpoint = 0
+    except KeyboardInterrupt:
+        report.interrupted = True
+        say("interrupted: finalizing the dataset (the try in progress is lost)")
+    except BaseException:
+        # an error while writing may leave a half-saved episode: flush the files, but keep the last
+        # checkpoint, so that a resume rolls back to it
+        bar.close()
+        with contextlib.suppress(Exception):
+            dataset.finalize()
+        raise
+    bar.close()
+    dataset.finalize()
+    _write_checkpoint(out_dir, next_try)
+    report.complete = report.total_episodes >= int(episodes)
+    report.wall_s = time.perf_counter() - t_start
+    return report

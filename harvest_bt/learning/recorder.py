@@ -1,0 +1,188 @@
+"""DemoRecorder: one dataset frame per executed policy action of a run (DESIGN §8).
+
+Attached to a run's drivers, it wraps ``drivers.motion.execute_action`` — which only ExecuteChunk
+calls: retract, back-off, bin and home moves go through ``start_move``/``step`` and are not recorded —
+and, just before each action is applied, takes the observation the policy would be given at that
+control step:
+
+- the wrist RGB of the current state, downscaled to the policy's resolution (:func:`~.features.downscale`);
+  on the sim it is the camera renderer's own colour pass at full resolution (about 9 ms at 640×480,
+  plus 2 ms for the downscale), without the depth and segmentation passes (45 ms for all three) and
+  without touching the camera's noise generator or its last frame, so recording does not change the run;
+- x_t = [p, r, g] from ``motion.ee_pose()`` (measured joints) and ``gripper.opening()``, as QueryPolicy forms it;
+- e_t by eq. (9) from the blackboard's held target (``/target/P_hat``, ``/target/valid``,
+  ``/target/confidence``: what tracking last produced), as QueryPolicy forms it;
+
+then records the action as sent (float32). An action the motion driver rejects or cannot reach is
+not recorded (the attempt fails then, and its demonstration is dropped anyway).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import py_trees
+
+from harvest_bt import blackboard as bbk
+from harvest_bt.method.state import ee_state, harvest_point_state
+
+from .features import ACTION_KEY, DEFAULT_IMAGE_SHAPE, ENV_KEY, IMAGE_KEY, STATE_KEY, TASK, downscale
+
+
+@dataclass
+class DemoFrame:
+    """One recorded control step: the observation before the action, and the action."""
+
+    image: np.ndarray      # uint8 H×W×3 at the policy's resolution
+    state: np.ndarray      # x_t, float32 (7,)
+    env: np.ndarray        # e_t, float32 (8,)
+    action: np.ndarray     # float32 (7,)
+    stamp: float           # run clock (s) at the observation
+    query: bool            # the first action of a freshly queried chunk
+
+    def to_lerobot(self, task: str = TASK) -> dict[str, Any]:
+        """As a ``LeRobotDataset.add_frame`` dict (with its mandatory ``task``)."""
+        return {IMAGE_KEY: self.image, STATE_KEY: self.state, ENV_KEY: self.env, ACTION_KEY: self.action,
+                "task": task}
+
+
+def sim_rgb_source(renderer: Any) -> Callable[[], np.ndarray]:
+    """The colour pass alone of a :class:`~harvest_bt.drivers.sim.render.SimRenderer` (full resolution).
+
+    Same pixels as ``renderer.render().rgb`` for the same world state: one ``update_scene`` and one
+    colour render of the same MuJoCo renderer and camera, no depth/segmentation passes, no noise drawn."""
+    mj_renderer, world = renderer.renderer, renderer.world
+    if mj_renderer is None:
+        raise RuntimeError("the sim renderer is closed")
+
+    def rgb() -> np.ndarray:
+        mj_renderer.update_scene(world.data, camera=world.camera_id)
+        return mj_renderer.render()
+
+    return rgb
+
+
+class _BlackboardFrameSource:
+    """Fallback for non-sim drivers: the last captured frame (stale between policy queries)."""
+
+    def __init__(self, client: Callable[[], py_trees.blackboard.Client]) -> None:
+        self.client = client
+
+    def __call__(self) -> np.ndarray:
+        bb = self.client()
+        if not bb.exists(bbk.FRAME) or bb.get(bbk.FRAME) is None:
+            raise RuntimeError("no frame on the blackboard to record")
+        return np.asarray(bb.get(bbk.FRAME).rgb)
+
+
+class DemoRecorder:
+    """Records one :class:`DemoFrame` per action ``drivers.motion.execute_action`` executes.
+
+    ``image_shape`` (H, W) is the policy's resolution; ``rgb_source`` a callable giving the current
+    full-resolution wrist RGB (default: the sim renderer's colour pass when ``drivers.extras`` has a
+    ``renderer``, else the last frame on the blackboard). Use :meth:`attach`/:meth:`detach` or
+    ``with DemoRecorder(drivers) as rec: run_tree(...)``; ``frames`` holds the recording, ``clear()``
+    starts over. ``record_time_s`` is the wall time spent recording (render, downscale, states).
+    """
+
+    def __init__(self, drivers: Any, image_shape: tuple[int, int] = DEFAULT_IMAGE_SHAPE,
+                 rgb_source: Callable[[], np.ndarray] | None = None) -> None:
+        self.drivers = drivers
+        self.image_shape = (int(image_shape[0]), int(image_shape[1]))
+        self.frames: list[DemoFrame] = []
+        self.record_time_s = 0.0
+        self.rejected = 0
+        self._client: py_trees.blackboard.Client | None = None
+        self._last_chunk: Any = None
+        self._original: Callable[[np.ndarray], Any] | None = None
+        renderer = getattr(drivers, "extras", {}).get("renderer")
+        if rgb_source is not None:
+            self.rgb_source = rgb_source
+        elif renderer is not None and hasattr(renderer, "renderer") and hasattr(renderer, "world"):
+            self.rgb_source = sim_rgb_source(renderer)
+        else:
+            self.rgb_source = _BlackboardFrameSource(self._blackboard)
+
+    # -- attaching ---------------------------------------------------------------------------------------
+
+    def attach(self) -> DemoRecorder:
+        """Wrap the motion driver's ``execute_action`` (on the instance; :meth:`detach` restores it)."""
+        if self._original is not None:
+            return self
+        motion = self.drivers.motion
+        self._original = motion.execute_action
+        recorder = self
+
+        def execute_action(action: np.ndarray):
+            return recorder._execute(action)
+
+        motion.execute_action = execute_action
+        return self
+
+    def detach(self) -> None:
+        if self._original is None:
+            return
+        motion = self.drivers.motion
+        if "execute_action" in vars(motion):
+            del motion.execute_action
+        else:  # pragma: no cover - a motion object with __slots__ or a custom __setattr__
+            motion.execute_action = self._original
+        self._original = None
+
+    def __enter__(self) -> DemoRecorder:
+        return self.attach()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.detach()
+
+    def clear(self) -> None:
+        self.frames = []
+        self.record_time_s = 0.0
+        self.rejected = 0
+        self._last_chunk = None
+
+    # -- recording ---------------------------------------------------------------------------------------
+
+    def _blackboard(self) -> py_trees.blackboard.Client:
+        # Created on first use: run_tree clears py_trees' process-wide blackboard before it ticks.
+        if self._client is None:
+            client = py_trees.blackboard.Client(name="harvest-bt-demo-recorder")
+            for key in (bbk.P_HAT, bbk.VALID, bbk.CONFIDENCE, bbk.CHUNK, bbk.FRAME):
+                client.register_key(key=key, access=py_trees.common.Access.READ)
+            self._client = client
+        return self._client
+
+    def observe(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """(image, x_t, e_t, query) of the current control step, as the policy would be given them."""
+        bb = self._blackboard()
+        if not bb.exists(bbk.P_HAT) or bb.get(bbk.P_HAT) is None:
+            raise RuntimeError("DemoRecorder: an action was executed with no target on the blackboard")
+        motion, gripper = self.drivers.motion, self.drivers.gripper
+        T = motion.ee_pose()
+        x_t = ee_state(T[:3, 3], T[:3, :3], gripper.opening())
+        valid = bool(bb.get(bbk.VALID)) if bb.exists(bbk.VALID) else False
+        confidence = float(bb.get(bbk.CONFIDENCE)) if bb.exists(bbk.CONFIDENCE) else 0.0
+        e_t = harvest_point_state(np.asarray(bb.get(bbk.P_HAT), float), T[:3, 3], valid, confidence)
+        chunk = bb.get(bbk.CHUNK) if bb.exists(bbk.CHUNK) else None
+        query = chunk is not self._last_chunk
+        self._last_chunk = chunk
+        image = downscale(self.rgb_source(), self.image_shape)
+        return image, x_t, e_t, query
+
+    def _execute(self, action: np.ndarray):
+        t0 = time.perf_counter()
+        image, x_t, e_t, query = self.observe()
+        stamp = float(self.drivers.clock.now())
+        self.record_time_s += time.perf_counter() - t0
+        result = self._original(action)
+        if getattr(result, "failed", False):
+            self.rejected += 1
+            return result
+        self.frames.append(DemoFrame(image=image, state=x_t, env=e_t,
+                                     action=np.asarray(action, dtype=np.float32).reshape(7).copy(),
+                                     stamp=stamp, query=query))
+        return result

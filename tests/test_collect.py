@@ -1,0 +1,187 @@
+"""Demonstration collection: the recorder against what the policy is given, and `collect` into a
+LeRobotDataset read back with LeRobot's own loader, resumed, and rolled back after a hard stop."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harvest_bt.drivers.profiles import load_profile
+from harvest_bt.learning.collect import (CHECKPOINT_FILE, LOG_FILE, PRESET_SEEDS, CollectReport, collect,
+                                         episode_seed)
+from harvest_bt.learning.features import (ACTION_KEY, ACTION_NAMES, DATASET_FEATURES, ENV_KEY, ENV_NAMES, FPS,
+                                          IMAGE_KEY, REPO_ID, STATE_KEY, STATE_NAMES, TASK, downscale)
+from harvest_bt.learning.recorder import DemoRecorder
+from harvest_bt.run import run_tree
+
+SHAPE = (48, 64)  # small images keep the test fast; the default is 240×320
+K = 50            # actions per policy query (trees/params.yaml)
+
+
+def test_features_and_seeds():
+    features = DATASET_FEATURES((240, 320))
+    assert features[IMAGE_KEY]["shape"] == (240, 320, 3) and features[IMAGE_KEY]["dtype"] == "video"
+    assert features[STATE_KEY] == {"dtype": "float32", "shape": (7,), "names": STATE_NAMES}
+    assert features[ENV_KEY]["shape"] == (8,) and features[ENV_KEY]["names"] == ENV_NAMES
+    assert features[ACTION_KEY]["shape"] == (7,) and features[ACTION_KEY]["names"] == ACTION_NAMES
+    assert DATASET_FEATURES((240, 320), use_videos=False)[IMAGE_KEY]["dtype"] == "image"
+    rgb = np.random.default_rng(0).integers(0, 255, (480, 640, 3), dtype=np.uint8)
+    small = downscale(rgb, (240, 320))
+    assert small.shape == (240, 320, 3) and small.dtype == np.uint8
+    assert abs(float(small.mean()) - float(rgb.mean())) < 1.0  # area averaging keeps the mean
+    seeds = [episode_seed(0, i) for i in range(200)]
+    assert seeds == [episode_seed(0, i) for i in range(200)] and len(set(seeds)) == 200
+    assert not set(seeds) & PRESET_SEEDS and episode_seed(1, 0) != episode_seed(0, 0)
+
+
+class Spy:
+    """The demonstrator, remembering what QueryPolicy gave it."""
+
+    def __init__(self, inner):
+        self.inner, self.name, self.calls = inner, inner.name, []
+
+    def reset(self):
+        self.inner.reset()
+
+    def predict(self, rgb, x_t, e_t):
+        self.calls.append((np.array(rgb), np.array(x_t), np.array(e_t)))
+        return self.inner.predict(rgb, x_t, e_t)
+
+
+def sim_drivers(seed):
+    profile = load_profile("sim")
+    profile.config["layout"] = None
+    return profile.build(seed=seed)
+
+
+def test_the_recorder_takes_what_the_policy_is_given_and_does_not_change_the_run(library):
+    seed = episode_seed(0, 1)
+    drivers = sim_drivers(seed)
+    drivers.policy = Spy(drivers.policy)
+    recorder = DemoRecorder(drivers, SHAPE)
+    with recorder:
+        report = run_tree(library, "harvest", drivers, overrides={"max_attempts": 1})
+    assert "execute_action" not in vars(drivers.motion)  # detached
+    assert report.error is None and report.attempts[0]["success"], report.attempts
+    frames, calls = recorder.frames, drivers.policy.calls
+    # one frame per policy action, only in the policy phase: each query starts a chunk of ≤ k actions
+    queries = [i for i, f in enumerate(frames) if f.query]
+    assert queries == list(range(0, len(frames), K)) and len(queries) == len(calls)
+    assert np.allclose(np.diff([f.stamp for f in frames]), 1.0 / FPS, atol=1e-6)
+    for i, (rgb, x_t, e_t) in zip(queries, calls):
+        f = frames[i]
+        assert np.array_equal(f.state, x_t) and np.array_equal(f.env, e_t)
+        assert np.array_equal(f.image, downscale(rgb, SHAPE))  # the camera's pixels, downscaled
+    env = np.array([f.env for f in frames])
+    state = np.array([f.state for f in frames])
+    assert np.allclose(env[:, :3], env[:, 3:6] - state[:, :3], atol=1e-6)  # eq. (9)
+    # the held target changes only when tracking runs, i.e. at a query
+    changed = np.nonzero(np.any(np.diff(env[:, 3:], axis=0) != 0, axis=1))[0] + 1
+    assert set(changed) <= set(queries)
+    assert frames[-1].action[6] == 0.0 and frames[0].action[6] == 1.0  # opens on the way, closes at the end
+    # the same run without a recorder: the same attempt, to the millimetre and the tick
+    plain = run_tree(library, "harvest", sim_drivers(seed), overrides={"max_attempts": 1})
+    assert plain.attempts == report.attempts and plain.result.ticks == report.result.ticks
+
+
+def load(root: Path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    return LeRobotDataset(REPO_ID, root=root)
+
+
+def columns(ds) -> dict[str, np.ndarray]:
+    hf = ds.hf_dataset.with_format("numpy")
+    return {k: np.asarray(hf[k]) for k in (STATE_KEY, ENV_KEY, ACTION_KEY, "episode_index", "frame_index")}
+
+
+def test_collect_loads_in_lerobot_and_resumes(tmp_path):
+    root = tmp_path / "demos"
+    report = collect(root, 2, seed=0, progress=False, image_shape=SHAPE)
+    assert isinstance(report, CollectReport)
+    assert (report.kept, report.total_episodes, report.complete, report.interrupted) == (2, 2, True, False)
+    assert report.kept + report.dropped == report.tries == len((root / LOG_FILE).read_text().splitlines())
+    assert sum(report.reasons.values()) == report.dropped
+
+    ds = load(root)
+    assert ds.fps == FPS and ds.num_episodes == 2 and ds.num_frames == report.frames
+    features = ds.meta.features
+    assert features[IMAGE_KEY]["dtype"] == "video" and tuple(features[IMAGE_KEY]["shape"]) == (*SHAPE, 3)
+    for key, names in ((STATE_KEY, STATE_NAMES), (ENV_KEY, ENV_NAMES), (ACTION_KEY, ACTION_NAMES)):
+        assert features[key]["dtype"] == "float32" and list(features[key]["names"]) == names
+    item = ds[0]
+    assert tuple(item[IMAGE_KEY].shape) == (3, *SHAPE) and item[IMAGE_KEY].max() <= 1.0
+    assert tuple(item[STATE_KEY].shape) == (7,) and tuple(item[ENV_KEY].shape) == (8,)
+    assert tuple(item[ACTION_KEY].shape) == (7,) and str(item[ACTION_KEY].dtype) == "torch.float32"
+    assert item["task"] == TASK
+    assert float(item[IMAGE_KEY].std()) > 0.02  # a real picture, not a blank frame
+
+    cols = columns(ds)
+    env, state, action = cols[ENV_KEY], cols[STATE_KEY], cols[ACTION_KEY]
+    assert np.allclose(env[:, :3], env[:, 3:6] - state[:, :3], atol=1e-5)  # e_t[0:3] = P̂ − p
+    assert set(np.unique(env[:, 6])) <= {0.0, 1.0} and np.all((env[:, 7] >= 0) & (env[:, 7] <= 1))
+    for ep in range(2):
+        sel = cols["episode_index"] == ep
+        e, s, a, fi = env[sel], state[sel], action[sel], cols["frame_index"][sel]
+        assert np.array_equal(fi, np.arange(len(fi))) and len(fi) > K // 2
+        # P̂ only changes where a chunk starts (a query: every k frames)
+        changed = np.nonzero(np.any(np.diff(e[:, 3:6], axis=0) != 0, axis=1))[0] + 1
+        assert np.all(changed % K == 0), changed
+        # the actions move the hand: the summed Δp is where the TCP went (tracking lag aside)
+        assert np.linalg.norm(s[-1, :3] - s[0, :3] - a[:-1, :3].sum(0)) < 0.01
+        # the approach ends near the held harvest point, closing
+        assert np.linalg.norm(e[-1, :3]) < 0.06 and a[-1, 6] == 0.0
+    first = {k: v.copy() for k, v in cols.items()}
+    first_image = ds[ds.num_frames - 1][IMAGE_KEY].numpy()
+    del ds
+
+    with pytest.raises(FileExistsError):
+        collect(root, 3, seed=0, progress=False, image_shape=SHAPE, resume=False)
+    with pytest.raises(ValueError, match="other settings"):
+        collect(root, 3, seed=1, progress=False, image_shape=SHAPE)
+    with pytest.raises(TypeError, match="unknown option"):
+        collect(root, 3, progress=False, image_shpae=SHAPE)
+
+    more = collect(root, 3, seed=0, progress=False, image_shape=SHAPE)
+    assert (more.kept, more.resumed_from, more.total_episodes) == (1, 2, 3)
+    ds = load(root)
+    assert ds.num_episodes == 3 and ds.num_frames == report.frames + more.frames
+    cols = columns(ds)
+    n = len(first[STATE_KEY])
+    for key, value in first.items():  # the first two episodes are unchanged
+        assert np.array_equal(cols[key][:n], value), key
+    assert np.array_equal(ds[n - 1][IMAGE_KEY].numpy(), first_image)
+    assert np.all(cols["episode_index"][n:] == 2) and ds[n]["task"] == TASK
+    logged = [json.loads(line) for line in (root / LOG_FILE).read_text().splitlines()]
+    assert [e["episode_index"] for e in logged if e["kept"]] == [0, 1, 2]
+    assert len({e["seed"] for e in logged}) == len(logged)  # a new layout every try
+    del ds
+
+    # a hard stop after the checkpoint: files and counts beyond it are rolled back on resume
+    info_path = root / "meta" / "info.json"
+    info = json.loads(info_path.read_text())
+    stray = root / "data" / "chunk-000" / "file-099.parquet"
+    stray.write_bytes(b"PAR1 no footer")
+    info_path.write_text(json.dumps(dict(info, total_episodes=4, total_frames=info["total_frames"] + 50)))
+    again = collect(root, 3, seed=0, progress=False, image_shape=SHAPE)
+    assert (again.tries, again.total_episodes) == (0, 3) and not stray.exists()
+    assert json.loads(info_path.read_text())["total_episodes"] == 3
+    assert json.loads((root / CHECKPOINT_FILE).read_text())["next_try"] == len(logged)
+    assert load(root).num_episodes == 3
+
+
+def test_failed_demonstrations_are_dropped_with_their_reason(tmp_path):
+    root = tmp_path / "fails"
+    # a 0.5 s attempt budget ends every policy phase before the grasp
+    report = collect(root, 1, progress=False, max_tries=1, image_shape=SHAPE, params={"attempt_budget": 0.5})
+    assert (report.kept, report.dropped, report.tries, report.complete) == (0, 1, 1, False)
+    assert report.reasons == {"budget exceeded": 1} and "budget exceeded ×1" in report.format()
+    [entry] = [json.loads(line) for line in (root / LOG_FILE).read_text().splitlines()]
+    assert not entry["kept"] and entry["reason"] == "budget exceeded" and entry["frames"] == 0
+    assert json.loads((root / "meta" / "info.json").read_text())["total_episodes"] == 0
+    # an empty dataset resumes too, with the next try
+    again = collect(root, 1, progress=False, max_tries=1, image_shape=SHAPE, params={"attempt_budget": 0.5})
+    assert again.dropped == 1 and json.loads((root / CHECKPOINT_FILE).read_text())["next_try"] == 2
