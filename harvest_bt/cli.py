@@ -133,6 +133,10 @@ def cmd_run(args: argparse.Namespace) -> int:
             profile.config["layout"] = None
     elif args.layout is not None:
         raise UsageError(f"profile '{profile.name}' has no layouts (--layout is for the sim profile)")
+    if args.policy is not None:
+        if "policy" not in profile.config:
+            raise UsageError(f"profile '{profile.name}' takes no --policy")
+        profile.config["policy"] = {"type": "act", "checkpoint": args.policy}
     library = _library(args.trees)
     # a profile's parameters apply where the tree has them; --set names must exist in the tree
     scope = library.params_of(args.name)
@@ -191,6 +195,19 @@ def cmd_collect(args: argparse.Namespace) -> int:
         raise UsageError(str(err)) from err
     print(report.format())
     return 130 if report.interrupted else (0 if report.complete else EXIT_FAULT)
+
+
+def cmd_train_policy(args: argparse.Namespace) -> int:
+    from harvest_bt.learning import act, features
+
+    try:
+        report = act.train(Path(args.dataset), features.REPO_ID, Path(args.out), method=args.method,
+                           steps=args.steps, batch_size=args.batch_size, seed=args.seed,
+                           save_every=args.save_every, resume=args.resume, progress=True)
+    except (FileExistsError, FileNotFoundError, ValueError) as err:
+        raise UsageError(str(err)) from err
+    print(report.summary())
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -254,6 +271,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name")
     p.add_argument("--profile", default="sim", help="driver profile name or file (default: sim, the MuJoCo canopy)")
     p.add_argument("--layout", default=None, help="a preset layout of the sim profile (sparse, moderate, dense, clustered)")
+    p.add_argument("--policy", default=None, metavar="CHECKPOINT",
+                   help="a LeRobot ACT checkpoint (harvest-bt train-policy) instead of the profile's policy")
     p.add_argument("--seed", type=int, default=None,
                    help="seed of the scene and its noise (same seed, same run); without --layout the sim generates a layout from it")
     p.add_argument("--out", default=None, help="output directory (default: runs/NAME)")
@@ -270,6 +289,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="delete an existing dataset first")
     p.add_argument("--image-shape", type=int, nargs=2, metavar=("H", "W"), help="recorded image size (default 96 128)")
     p.set_defaults(func=cmd_collect)
+
+    p = sub.add_parser("train-policy", help="train a policy through LeRobot on collected demonstrations")
+    p.add_argument("--dataset", required=True, help="the LeRobotDataset directory (harvest-bt collect)")
+    p.add_argument("--method", default="hp-act", choices=("hp-act", "act-rgb", "act-mask"))
+    p.add_argument("--steps", type=int, default=10_000)
+    p.add_argument("--batch-size", type=int, default=8)
+    p.add_argument("--save-every", type=int, default=1_000, help="checkpoint period (steps)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="output directory (LeRobot checkpoint layout)")
+    p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
+    p.set_defaults(func=cmd_train_policy)
     return parser
 
 

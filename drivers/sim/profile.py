@@ -61,6 +61,20 @@ def bin_configuration(kinematics: ArmKinematics, position) -> np.ndarray:
     return result.q
 
 
+def make_policy(policy_config: dict[str, Any], control_rate: float, seed: int):
+    """``type: demonstrator`` (its options) or ``type: act`` with ``checkpoint: PATH`` (a LeRobot checkpoint)."""
+    kind = policy_config.pop("type", "demonstrator")
+    if kind == "demonstrator":
+        return ScriptedDemonstrator(control_rate=control_rate, seed=seed, **policy_config)
+    if kind == "act":
+        from harvest_bt.learning.policies import LeRobotPolicy
+
+        if "checkpoint" not in policy_config:
+            raise ValueError("sim profile: policy type 'act' needs a 'checkpoint' path")
+        return LeRobotPolicy.from_checkpoint(policy_config["checkpoint"])
+    raise ValueError(f"sim profile: unknown policy type {kind!r} (available: demonstrator, act)")
+
+
 def build(config: dict[str, Any], seed: int | None = None) -> Drivers:
     """The MuJoCo canopy with the sim arm, gripper, camera, ground-truth detector and referee."""
     noise_seed = 0 if seed is None else int(seed)
@@ -79,11 +93,7 @@ def build(config: dict[str, Any], seed: int | None = None) -> Drivers:
                                    "home": np.asarray(HOME_Q),
                                    "bin": bin_configuration(kinematics, config.get("bin_position", BIN_DROP_POSITION))},
                                workspace=WORKSPACE, **config.get("motion", {}))
-    policy_config = dict(config.get("policy", {"type": "demonstrator"}))
-    kind = policy_config.pop("type", "demonstrator")
-    if kind != "demonstrator":
-        raise ValueError(f"sim profile: unknown policy type {kind!r} (available: demonstrator)")
-    policy = ScriptedDemonstrator(control_rate=motion.control_rate, seed=noise_seed + 3, **policy_config)
+    policy = make_policy(dict(config.get("policy", {"type": "demonstrator"})), motion.control_rate, noise_seed + 3)
     referee = SimReferee(world, gripper, motion)
     motion.step_observers.append(referee.observe)
     return Drivers(clock=SimClock(world), camera=camera, arm=arm, gripper=gripper, detector=detector,

@@ -1,0 +1,624 @@
+"""HarvestPoint-ACT through LeRobot 0.6: the config per method, training, compact export (DESIGN §8).
+
+The paper's one change to ACT is at the input: the 8-D harvest-point state e_t is
+``observation.environment_state``, which LeRobot's ACT projects to its own encoder token next to the
+token of ``observation.state`` (x_t). Everything else is LeRobot's own machinery:
+
+- the policy: ``ACTPolicy`` built by ``lerobot.policies.make_policy`` from the dataset metadata;
+- the processors: ``make_pre_post_processors(config, dataset_stats=...)`` (rename → batch → device →
+  normalise; unnormalise → cpu), saved next to the weights so ``from_pretrained`` gets them back;
+- the optimiser: ``config.get_optimizer_preset()`` (AdamW, weight decay 1e-4, grad-clip 10) on
+  ``policy.get_optim_params()``, built as LeRobot's ``make_optimizer_and_scheduler`` does but with
+  torch's fused AdamW kernel (same update, ~4× faster on CPU); ACT has no scheduler preset;
+- the data: ``LeRobotDataset`` with ``delta_timestamps`` for the action chunk from
+  ``config.action_delta_indices`` (``resolve_delta_timestamps``, as ``make_dataset`` does), the chunk
+  gathered from memory by :class:`ChunkedFrames` (LeRobot 0.6.1 decodes all 100 images of a chunk's
+  rows to read its actions); LeRobot's ``EpisodeAwareSampler`` seeded from the run seed;
+- checkpoints: ``lerobot.common.train_utils.save_checkpoint`` — LeRobot's layout, so
+  ``lerobot-train --resume`` and ``ACTPolicy.from_pretrained`` read them::
+
+      OUT/checkpoints/000010/pretrained_model/   config.json, model.safetensors, train_config.json,
+                                                 policy_preprocessor*.json|safetensors,
+                                                 policy_postprocessor*.json|safetensors
+      OUT/checkpoints/000010/training_state/     optimizer state + param groups, rng state, step
+      OUT/checkpoints/last -> 000010             (symlink to the newest)
+
+LeRobot pitfalls handled here (DESIGN §10):
+
+- ACT's default ``normalization_mapping`` has no ``ENV`` entry, which would leave e_t un-normalised:
+  :data:`NORMALIZATION_MAPPING_NAMES` sets every type explicitly (MEAN_STD, ``ENV`` included).
+- ``push_to_hub`` defaults to true (``False`` here); the dataset's ``use_imagenet_stats`` defaults to
+  true (``False`` here: the image statistics are the dataset's own, the backbone is not ImageNet's);
+  ``pretrained_backbone_weights`` defaults to ImageNet weights from a hub (``None`` here: no downloads,
+  the ResNet-18 is trained from scratch).
+- A feature that is constant in the demonstrations (e_t's validity flag v is 1 in every recorded frame
+  when the target is never lost) has a std of ~0 (exactly 0, or ~3e-4·|x| from LeRobot's float32
+  sqrt(E[x²] − E[x]²)), and LeRobot normalises as (x − mean)/(std + 1e-8): a v = 0 at run time would
+  become −1e8. :func:`safe_stats` sets the std of components whose min equals their max to 1 (centred,
+  not scaled) before the processors are made, so the saved processors carry it.
+
+Model size (chosen for CPU training here, 2 shared cores): ResNet-18 from scratch, ``dim_model`` 256,
+8 heads, 2 encoder layers, 1 decoder layer, feed-forward 1024, VAE with 2 encoder layers and latent
+32, KL weight 10, dropout 0.1: 15.6 M parameters (11.2 M of them the ResNet), 62 MB of fp32 weights.
+Recommended input 96×128 (:data:`DEFAULT_IMAGE_SHAPE`: the 480×640 wrist frame ÷ 5, ``cv2.INTER_AREA``);
+the config takes whatever resolution the dataset was recorded at. Measured on this machine's CPU,
+batch 8, data loading included (image dataset; an AV1 video dataset adds ~0.1 s at 96×128):
+
+    input      train step   chunk (100×7) at inference, full-res downscale included
+    96×128     0.33 s       17 ms
+    120×160    0.41 s       23 ms
+    240×320    0.98 s       48 ms
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+# The dataset schema (DESIGN §8) and the one downscale shared by the recorder and the policy driver.
+from .features import ACTION_KEY, ENV_KEY, IMAGE_KEY, STATE_KEY, downscale
+
+log = logging.getLogger(__name__)
+
+#: The fruit-mask image of the act-mask baseline (added by the dataset side; not in features.py yet).
+MASK_KEY = "observation.images.masks"
+
+METHODS = ("hp-act", "act-rgb", "act-mask")
+
+#: Recommended policy input resolution (H, W) for CPU training: the 480×640 wrist frame ÷ 5. The
+#: config takes the resolution the dataset was recorded at (features.DEFAULT_IMAGE_SHAPE there).
+DEFAULT_IMAGE_SHAPE = (96, 128)
+
+#: The small ACT chosen for CPU training (see the module docstring for the measured step times).
+MODEL_DEFAULTS: dict[str, Any] = {
+    "vision_backbone": "resnet18",
+    "pretrained_backbone_weights": None,
+    "dim_model": 256,
+    "n_heads": 8,
+    "dim_feedforward": 1024,
+    "n_encoder_layers": 2,
+    "n_decoder_layers": 1,
+    "use_vae": True,
+    "latent_dim": 32,
+    "n_vae_encoder_layers": 2,
+    "kl_weight": 10.0,
+    "dropout": 0.1,
+}
+
+#: Every feature type normalised explicitly; ACT's default mapping lacks "ENV" (DESIGN §10).
+NORMALIZATION_MAPPING_NAMES = {"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV": "MEAN_STD",
+                               "ACTION": "MEAN_STD"}
+
+#: Tag stored in the config (``config.tags``) so a checkpoint says which method it is.
+TAG = "harvest-bt"
+
+
+def _normalization_mapping() -> dict:
+    from lerobot.configs.types import NormalizationMode
+
+    return {k: NormalizationMode(v) for k, v in NORMALIZATION_MAPPING_NAMES.items()}
+
+
+def _hw(image_shape) -> tuple[int, int]:
+    """(H, W) from (H, W), (H, W, 3) or (3, H, W)."""
+    s = tuple(int(v) for v in image_shape)
+    if len(s) == 2:
+        return s
+    if len(s) == 3 and s[2] == 3:
+        return s[0], s[1]
+    if len(s) == 3 and s[0] == 3:
+        return s[1], s[2]
+    raise ValueError(f"image_shape must be (H, W), (H, W, 3) or (3, H, W), got {image_shape}")
+
+
+def _features_of(dataset_meta) -> dict[str, dict]:
+    """The LeRobot feature dict of a ``LeRobotDatasetMetadata``, a ``LeRobotDataset`` or a plain dict."""
+    if isinstance(dataset_meta, dict):
+        return dataset_meta
+    meta = getattr(dataset_meta, "meta", dataset_meta)
+    features = getattr(meta, "features", None)
+    if not isinstance(features, dict):
+        raise TypeError(f"expected LeRobot dataset metadata or a feature dict, got {type(dataset_meta).__name__}")
+    return features
+
+
+def method_inputs(method: str) -> tuple[str, ...]:
+    """The dataset keys a method feeds the policy."""
+    if method == "hp-act":
+        return (IMAGE_KEY, STATE_KEY, ENV_KEY)
+    if method == "act-rgb":
+        return (IMAGE_KEY, STATE_KEY)
+    if method == "act-mask":
+        return (IMAGE_KEY, MASK_KEY, STATE_KEY)
+    raise ValueError(f"unknown ACT method {method!r}: expected one of {', '.join(METHODS)}")
+
+
+def make_config(method: str, dataset_meta, image_shape=None, chunk_size: int = 100,
+                n_action_steps: int = 50, *, device: str = "cpu", lr: float = 1e-4,
+                lr_backbone: float | None = None, **overrides):
+    """The ``ACTConfig`` for one of the project's methods on a dataset.
+
+    - ``"hp-act"``: RGB + ``observation.state`` (x_t) + ``observation.environment_state`` (e_t, its own
+      encoder token): HarvestPoint-ACT.
+    - ``"act-rgb"``: RGB + x_t, no e_t (the original ACT formulation, baseline 1).
+    - ``"act-mask"``: RGB + a fruit-mask image + x_t (baseline 2). The mask image is added by the
+      dataset side as ``observation.images.masks`` (H×W×3, the union of fruit masks replicated over the
+      channels, same size as the RGB); LeRobot's ACT encodes it with the shared ResNet as a second
+      image (its token grid next to the RGB's) — the closest LeRobot ACT gets to the paper's "fourth
+      channel" without changing the backbone. A dataset without it is refused.
+
+    ``dataset_meta`` is a ``LeRobotDatasetMetadata`` (or the dataset, or its feature dict);
+    ``image_shape`` (H, W) defaults to the dataset's image size and must equal it (the dataset stores
+    frames at the policy input resolution). ``lr`` sets both ACT learning rates (the backbone is
+    trained from scratch here, so it gets the same rate unless ``lr_backbone`` says otherwise);
+    ``overrides`` replace any ``ACTConfig`` field (e.g. ``dim_model=64`` for tests).
+    """
+    from lerobot.configs.types import FeatureType, PolicyFeature
+    from lerobot.policies.act.configuration_act import ACTConfig
+    from lerobot.utils.feature_utils import dataset_to_policy_features
+
+    keys = method_inputs(method)
+    features = _features_of(dataset_meta)
+    if method == "act-mask" and MASK_KEY not in features:
+        raise ValueError("act-mask needs the mask image feature in the dataset "
+                         f"({MASK_KEY!r}, H×W×3 like the RGB); this dataset has none")
+    for key in (*keys, ACTION_KEY):
+        if key not in features:
+            raise ValueError(f"dataset has no {key!r} feature, which method {method!r} needs "
+                             f"(it has: {', '.join(sorted(features))})")
+    policy_features = dataset_to_policy_features(features)
+    inputs = {k: policy_features[k] for k in keys}
+    if inputs[STATE_KEY].shape != (7,) or policy_features[ACTION_KEY].shape != (7,):
+        raise ValueError(f"expected observation.state (7,) and action (7,), got "
+                         f"{inputs[STATE_KEY].shape} and {policy_features[ACTION_KEY].shape}")
+    if ENV_KEY in inputs and inputs[ENV_KEY].shape != (8,):
+        raise ValueError(f"expected observation.environment_state (8,), got {inputs[ENV_KEY].shape}")
+    if ENV_KEY in inputs and inputs[ENV_KEY].type is not FeatureType.ENV:
+        raise ValueError("observation.environment_state is not typed ENV by LeRobot")
+    img = inputs[IMAGE_KEY].shape  # (3, H, W)
+    if image_shape is not None and _hw(image_shape) != (img[1], img[2]):
+        raise ValueError(f"dataset images are {img[1]}×{img[2]} but image_shape is "
+                         f"{_hw(image_shape)[0]}×{_hw(image_shape)[1]}: the dataset stores frames at the "
+                         "policy input resolution")
+    for k in keys:
+        if inputs[k].type is FeatureType.VISUAL and inputs[k].shape != img:
+            raise ValueError(f"{k} is {inputs[k].shape}, LeRobot ACT needs every image as {img}")
+
+    params = dict(MODEL_DEFAULTS)
+    params.update(
+        device=device,
+        push_to_hub=False,
+        chunk_size=chunk_size,
+        n_action_steps=n_action_steps,
+        input_features=inputs,
+        output_features={ACTION_KEY: PolicyFeature(type=FeatureType.ACTION, shape=(7,))},
+        normalization_mapping=_normalization_mapping(),
+        optimizer_lr=lr,
+        optimizer_lr_backbone=lr if lr_backbone is None else lr_backbone,
+        tags=[TAG, method],
+    )
+    params.update(overrides)
+    if params.get("pretrained_backbone_weights") is not None:
+        raise ValueError("pretrained_backbone_weights must be None: nothing may be downloaded here")
+    return ACTConfig(**params)
+
+
+def method_of(config) -> str:
+    """The method a config was made for (its tag; inferred from the inputs for foreign checkpoints)."""
+    for tag in config.tags or []:
+        if tag in METHODS:
+            return tag
+    if MASK_KEY in (config.input_features or {}):
+        return "act-mask"
+    return "hp-act" if config.env_state_feature is not None else "act-rgb"
+
+
+def safe_stats(stats: dict, keys, min_std: float = 1e-6) -> dict:
+    """A copy of the dataset stats where a feature component that is constant in the data has std 1,
+    so the normaliser centres it instead of dividing run-time deviations by ~0 (see the module doc).
+
+    Constant means max − min ≤ ``min_std`` · max(1, |mean|) (from the exact min/max stats). LeRobot's
+    std of a constant is not 0 in general: it is computed as sqrt(E[x²] − E[x]²) in float32, so a
+    constant 0.9 comes out as 3.5e-4 and a run-time 0.5 would normalise to −1000.
+    """
+    out = {}
+    for key, st in stats.items():
+        st = dict(st)
+        if key in keys and "std" in st:
+            std = np.asarray(st["std"], dtype=np.float64)
+            if "min" in st and "max" in st:
+                spread = np.asarray(st["max"], np.float64) - np.asarray(st["min"], np.float64)
+                scale = np.maximum(1.0, np.abs(np.asarray(st.get("mean", 0.0), np.float64)))
+                constant = spread <= min_std * scale
+            else:
+                constant = std < min_std
+            if np.any(constant):
+                log.info("%s: %d component(s) constant in the data, normalised by 1 there",
+                         key, int(np.sum(constant)))
+            st["std"] = np.where(constant, 1.0, std)
+        out[key] = st
+    return out
+
+
+@dataclass
+class TrainReport:
+    """What :func:`train` did. ``checkpoint`` is the newest ``pretrained_model`` directory (what
+    ``ACTPolicy.from_pretrained`` and :class:`~harvest_bt.learning.policies.LeRobotPolicy` load)."""
+
+    method: str
+    out_dir: Path
+    checkpoint: Path
+    start_step: int
+    step: int
+    optimizer_steps: int
+    seconds: float
+    sec_per_step: float
+    n_params: int
+    final_loss: float | None
+    history: list[dict] = field(default_factory=list)
+    checkpoints: list[Path] = field(default_factory=list)
+
+    def summary(self) -> str:
+        loss = "n/a" if self.final_loss is None else f"{self.final_loss:.4f}"
+        return (f"{self.method}: steps {self.start_step}→{self.step} in {self.seconds:.1f} s "
+                f"({self.sec_per_step:.3f} s/step), {self.n_params / 1e6:.1f} M params, loss {loss}; "
+                f"checkpoint {self.checkpoint}")
+
+
+def last_checkpoint(out_dir: str | Path) -> Path | None:
+    """The newest step directory of a training run (``OUT/checkpoints/last`` resolved), or None."""
+    from lerobot.utils.constants import CHECKPOINTS_DIR, LAST_CHECKPOINT_LINK
+
+    last = Path(out_dir) / CHECKPOINTS_DIR / LAST_CHECKPOINT_LINK
+    return last.resolve() if last.exists() else None
+
+
+def resolve_pretrained_dir(path: str | Path) -> Path:
+    """The ``pretrained_model`` directory (``config.json`` + ``model.safetensors``) meant by ``path``:
+    that directory itself, a step directory holding one, or a training output directory (its last
+    checkpoint). Raises FileNotFoundError with one line when there is none."""
+    from lerobot.utils.constants import PRETRAINED_MODEL_DIR
+
+    p = Path(path).expanduser()
+    if not p.exists():
+        raise FileNotFoundError(f"ACT checkpoint not found: {p}")
+    if not p.is_dir():
+        raise FileNotFoundError(f"ACT checkpoint must be a directory: {p}")
+    candidates = [p, p / PRETRAINED_MODEL_DIR]
+    last = last_checkpoint(p)
+    if last is not None:
+        candidates.append(last / PRETRAINED_MODEL_DIR)
+    for c in candidates:
+        if (c / "config.json").is_file():
+            if not (c / "model.safetensors").is_file():
+                raise FileNotFoundError(f"{c} has config.json but no model.safetensors")
+            return c
+    raise FileNotFoundError(f"no LeRobot policy checkpoint (config.json + model.safetensors) in {p}, "
+                            f"{p / PRETRAINED_MODEL_DIR} or {p}/checkpoints/last")
+
+
+class ChunkedFrames:
+    """A ``LeRobotDataset``'s frames with the delta-indexed keys (ACT: the action chunk) gathered from
+    columns held in memory: the same items as ``LeRobotDataset(..., delta_timestamps=...)[i]``
+    (values, ``action_is_pad``, clamping at the episode ends; tested), ~10× faster.
+
+    LeRobot 0.6.1 gathers a chunk with ``hf_dataset[key][indices]``, which decodes the stored image of
+    every one of the H = 100 rows (~40 ms per item at 96×128, as long as the model's training step for
+    a batch of 8); here only the current frame's image is decoded. ``base`` is the dataset opened
+    without ``delta_timestamps``; ``delta_indices`` maps keys to frame offsets
+    (``{"action": config.action_delta_indices}``).
+    """
+
+    def __init__(self, base, delta_indices: dict[str, list[int]]) -> None:
+        import torch
+
+        self.base, self.meta = base, base.meta
+        self.episodes, self.absolute_to_relative_idx = base.episodes, base.absolute_to_relative_idx
+        self.delta_indices = {k: torch.as_tensor(list(v), dtype=torch.long) for k, v in delta_indices.items()}
+        hf = base.hf_dataset
+        self._columns = {k: torch.stack(list(hf.select_columns([k])[:][k])) for k in self.delta_indices}
+        # episode index → [from, to) absolute frame indices (the episodes table is in episode order)
+        self._bounds = dict(enumerate(zip((int(a) for a in self.meta.episodes["dataset_from_index"]),
+                                          (int(b) for b in self.meta.episodes["dataset_to_index"]), strict=True)))
+        if self.absolute_to_relative_idx is not None:
+            lookup = torch.full((max(self.absolute_to_relative_idx) + 1,), -1, dtype=torch.long)
+            for a, r in self.absolute_to_relative_idx.items():
+                lookup[a] = r
+            self._to_relative = lookup
+        else:
+            self._to_relative = None
+
+    def __len__(self) -> int:
+        return len(self.base)
+
+    def __getitem__(self, idx):
+        item = self.base[idx]
+        abs_idx, ep = int(item["index"]), int(item["episode_index"])
+        start, end = self._bounds[ep]
+        for key, deltas in self.delta_indices.items():
+            wanted = abs_idx + deltas
+            rows = wanted.clamp(start, end - 1)
+            if self._to_relative is not None:
+                rows = self._to_relative[rows]
+            item[key] = self._columns[key][rows]
+            item[f"{key}_is_pad"] = (wanted < start) | (wanted >= end)
+        return item
+
+
+def open_dataset(repo_id: str, root: str | Path, config, fast_chunks: bool = True):
+    """The training dataset for ``config``: LeRobot's ``make_dataset`` semantics (``delta_timestamps``
+    from the config's delta indices, dataset statistics rather than ImageNet's), returned as a
+    :class:`ChunkedFrames` view when ``fast_chunks``, else LeRobot's ``LeRobotDataset`` as is."""
+    from lerobot.datasets import LeRobotDataset
+    from lerobot.datasets.factory import resolve_delta_timestamps
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+
+    meta = LeRobotDatasetMetadata(repo_id, root=root)
+    delta_timestamps = resolve_delta_timestamps(config, meta)
+    if not fast_chunks or not delta_timestamps:
+        return LeRobotDataset(repo_id, root=root, delta_timestamps=delta_timestamps, return_uint8=True)
+    base = LeRobotDataset(repo_id, root=root, return_uint8=True)
+    fps = meta.fps
+    return ChunkedFrames(base, {k: [round(t * fps) for t in ts] for k, ts in delta_timestamps.items()})
+
+
+def _set_seed(seed: int) -> None:
+    from lerobot.utils.random_utils import set_seed
+
+    set_seed(seed)
+
+
+def _train_pipeline_config(config, dataset_root: Path, repo_id: str, out_dir: Path, steps: int,
+                           batch_size: int, seed: int, save_every: int, log_every: int,
+                           num_workers: int):
+    """LeRobot's TrainPipelineConfig for this run: saved as train_config.json in every checkpoint
+    (what ``lerobot-train --config_path=... --resume=true`` reads) and used by LeRobot's dataset and
+    optimiser factories. Built directly (``validate()`` parses sys.argv, so it is not called)."""
+    from lerobot.configs.default import DatasetConfig
+    from lerobot.configs.train import TrainPipelineConfig
+
+    return TrainPipelineConfig(
+        dataset=DatasetConfig(repo_id=repo_id, root=str(dataset_root), use_imagenet_stats=False),
+        policy=config,
+        output_dir=out_dir,
+        job_name=f"harvest-bt-{method_of(config)}",
+        seed=seed,
+        num_workers=num_workers,
+        batch_size=batch_size,
+        steps=steps,
+        env_eval_freq=0,
+        log_freq=log_every,
+        save_freq=save_every,
+        optimizer=config.get_optimizer_preset(),
+        scheduler=config.get_scheduler_preset(),
+    )
+
+
+def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: str = "hp-act",
+          steps: int = 10_000, batch_size: int = 8, lr: float = 1e-4, seed: int = 0,
+          save_every: int = 1_000, log_every: int = 100, resume: bool = False, progress: bool = True,
+          num_workers: int = 0, min_std: float = 1e-6, fast_chunks: bool = True,
+          **config_overrides) -> TrainReport:
+    """Train an ACT policy for ``method`` on the LeRobotDataset at ``dataset_root`` (on CPU).
+
+    Checkpoints (LeRobot layout, see the module doc) every ``save_every`` steps and after the last;
+    losses (loss, l1, kld) every ``log_every`` steps to the tqdm bar, ``OUT/train_log.jsonl`` and the
+    report. ``resume=True`` continues from ``OUT/checkpoints/last``: weights, processors, optimizer
+    state, RNG state, step count and the sampler's position are restored, so a run resumed at step 10
+    and taken to 20 makes the same updates as one run straight to 20. The config of a resumed run is
+    the checkpoint's (``method``, ``lr`` and ``config_overrides`` are ignored then).
+    ``fast_chunks`` gathers the action chunks through :class:`ChunkedFrames` (same items, no
+    decoding of 100 images per sample); ``False`` uses LeRobot's dataset indexing unchanged.
+    Deterministic for a seed on CPU as far as torch is (single process data loading by default).
+    """
+    import torch
+    from lerobot.common.train_utils import (
+        get_step_checkpoint_dir,
+        load_training_state,
+        save_checkpoint,
+        should_save_checkpoint,
+        update_last_checkpoint,
+    )
+    from lerobot.configs.policies import PreTrainedConfig
+    from lerobot.datasets import EpisodeAwareSampler, compute_sampler_state
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+    from lerobot.policies import make_policy, make_pre_post_processors
+    from lerobot.utils.constants import PRETRAINED_MODEL_DIR
+    from lerobot.utils.utils import cycle
+    from tqdm import tqdm
+
+    dataset_root, out_dir = Path(dataset_root).expanduser().resolve(), Path(out_dir).expanduser().resolve()
+    if not (dataset_root / "meta" / "info.json").is_file():
+        raise FileNotFoundError(f"no LeRobotDataset at {dataset_root} (meta/info.json missing)")
+    if steps < 1 or batch_size < 1:
+        raise ValueError(f"steps and batch_size must be ≥ 1, got {steps} and {batch_size}")
+
+    resume_dir = None
+    if resume:
+        resume_dir = last_checkpoint(out_dir)
+        if resume_dir is None:
+            raise FileNotFoundError(f"nothing to resume: {out_dir}/checkpoints/last does not exist")
+    elif last_checkpoint(out_dir) is not None:
+        raise FileExistsError(f"{out_dir} already holds checkpoints: pass resume=True (--resume) or "
+                              "choose another output directory")
+
+    _set_seed(seed)
+    meta = LeRobotDatasetMetadata(repo_id, root=dataset_root)
+    if resume_dir is not None:
+        config = PreTrainedConfig.from_pretrained(resume_dir / PRETRAINED_MODEL_DIR)
+        config.device = "cpu"
+        config.pretrained_path = resume_dir / PRETRAINED_MODEL_DIR
+        method = method_of(config)
+    else:
+        config = make_config(method, meta, chunk_size=config_overrides.pop("chunk_size", 100),
+                             n_action_steps=config_overrides.pop("n_action_steps", 50), device="cpu",
+                             lr=lr, **config_overrides)
+    cfg = _train_pipeline_config(config, dataset_root, repo_id, out_dir, steps, batch_size, seed,
+                                 save_every, log_every, num_workers)
+    dataset = open_dataset(repo_id, dataset_root, config, fast_chunks=fast_chunks)
+
+    policy = make_policy(cfg=config, ds_meta=dataset.meta)  # loads the weights when resuming
+    if resume_dir is not None:
+        preprocessor, postprocessor = make_pre_post_processors(
+            config, pretrained_path=str(resume_dir / PRETRAINED_MODEL_DIR),
+            preprocessor_overrides={"device_processor": {"device": "cpu"}})
+    else:
+        norm_keys = set(config.input_features) | set(config.output_features)
+        stats = safe_stats(dataset.meta.stats, norm_keys, min_std=min_std)
+        preprocessor, postprocessor = make_pre_post_processors(config, dataset_stats=stats)
+
+    optimizer, lr_scheduler = _make_optimizer(cfg, policy)
+    step = 0
+    if resume_dir is not None:
+        step, optimizer, lr_scheduler = load_training_state(resume_dir, optimizer, lr_scheduler)
+        if step >= steps:
+            log.info("checkpoint is at step %d ≥ %d: nothing to train", step, steps)
+
+    sampler = EpisodeAwareSampler(
+        dataset.meta.episodes["dataset_from_index"], dataset.meta.episodes["dataset_to_index"],
+        episode_indices_to_use=dataset.episodes, shuffle=True, seed=seed,
+        absolute_to_relative_idx=dataset.absolute_to_relative_idx)
+    if step > 0:
+        sampler.load_state_dict(compute_sampler_state(step, len(sampler), batch_size, 1))
+    # Its own generator: a DataLoader iterator otherwise draws its base seed from the global RNG at
+    # every epoch, which would make a resumed run's dropout/VAE noise differ from an uninterrupted one.
+    loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, sampler=sampler,
+                                         num_workers=num_workers, drop_last=False,
+                                         generator=torch.Generator().manual_seed(seed))
+    batches = cycle(loader)
+    grad_clip = cfg.optimizer.grad_clip_norm
+    n_params = sum(p.numel() for p in policy.parameters())
+    log_path = out_dir / "train_log.jsonl"
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    start_step, history, saved = step, [], []
+    t0 = time.perf_counter()
+    window: list[tuple[float, float, float]] = []
+    bar = tqdm(total=steps, initial=step, desc=f"train {method}", unit="step", disable=not progress,
+               dynamic_ncols=True)
+    policy.train()
+    try:
+        while step < steps:
+            batch = next(batches)
+            for key in dataset.meta.camera_keys:
+                if key in batch and batch[key].dtype == torch.uint8:
+                    batch[key] = batch[key].to(torch.float32) / 255.0
+            batch = preprocessor(batch)
+            loss, out = policy.forward(batch)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), grad_clip if grad_clip > 0 else float("inf"))
+            optimizer.step()
+            optimizer.zero_grad()
+            if lr_scheduler is not None:
+                lr_scheduler.step()
+            step += 1
+            l, l1, kld = float(loss.item()), float(out.get("l1_loss", math.nan)), float(out.get("kld_loss", math.nan))
+            if not math.isfinite(l):
+                raise FloatingPointError(f"training loss is {l} at step {step}")
+            window.append((l, l1, kld))
+            bar.update(1)
+            bar.set_postfix(loss=f"{l:.3f}", l1=f"{l1:.3f}", kld=f"{kld:.3f}", refresh=False)
+            if (log_every > 0 and step % log_every == 0) or step == steps:
+                a = np.mean(np.asarray(window), axis=0)
+                rec = {"step": step, "loss": float(a[0]), "l1": float(a[1]), "kld": float(a[2]),
+                       "elapsed_s": round(time.perf_counter() - t0, 3)}
+                history.append(rec)
+                with log_path.open("a") as f:
+                    f.write(json.dumps(rec) + "\n")
+                window.clear()
+            if should_save_checkpoint(step, save_every, steps):
+                ckpt = get_step_checkpoint_dir(out_dir, steps, step)
+                save_checkpoint(checkpoint_dir=ckpt, step=step, cfg=cfg, policy=policy, optimizer=optimizer,
+                                scheduler=lr_scheduler, preprocessor=preprocessor,
+                                postprocessor=postprocessor, num_processes=1, batch_size=batch_size)
+                update_last_checkpoint(ckpt)
+                saved.append(ckpt)
+                policy.train()
+    finally:
+        bar.close()
+    seconds = time.perf_counter() - t0
+    last = last_checkpoint(out_dir)
+    if last is None:  # resumed at or past the final step with nothing new to save
+        raise RuntimeError(f"no checkpoint in {out_dir}")
+    done = step - start_step
+    return TrainReport(
+        method=method, out_dir=out_dir, checkpoint=last / PRETRAINED_MODEL_DIR, start_step=start_step,
+        step=step, optimizer_steps=_optimizer_steps(optimizer), seconds=seconds,
+        sec_per_step=seconds / done if done else 0.0, n_params=n_params,
+        final_loss=history[-1]["loss"] if history else None, history=history, checkpoints=saved)
+
+
+def _make_optimizer(cfg, policy):
+    """LeRobot's optimiser and scheduler for the config's preset (``make_optimizer_and_scheduler``),
+    except that ACT's AdamW preset is built with torch's fused CPU kernel: the same update with the
+    same hyperparameters (lr, betas, eps, weight decay; per-group backbone lr), ~4× faster here
+    than the per-tensor loop torch uses by default on CPU (0.10 vs 0.42 s per step for 11 M params)."""
+    import torch
+    from lerobot.optim import AdamWConfig
+    from lerobot.optim.factory import make_optimizer_and_scheduler
+
+    opt_cfg = cfg.optimizer
+    if type(opt_cfg) is AdamWConfig and cfg.use_policy_training_preset:
+        optimizer = torch.optim.AdamW(policy.get_optim_params(), lr=opt_cfg.lr, betas=tuple(opt_cfg.betas),
+                                      eps=opt_cfg.eps, weight_decay=opt_cfg.weight_decay, fused=True)
+        scheduler = cfg.scheduler.build(optimizer, cfg.steps) if cfg.scheduler is not None else None
+        return optimizer, scheduler
+    return make_optimizer_and_scheduler(cfg, policy)
+
+
+def _optimizer_steps(optimizer) -> int:
+    """AdamW's own step count (the same for every parameter it has updated)."""
+    counts = [int(s["step"]) for s in optimizer.state.values() if "step" in s]
+    return max(counts) if counts else 0
+
+
+def export_compact(checkpoint_dir: str | Path, out_dir: str | Path, dtype: str = "float16") -> Path:
+    """Write a shipping copy of a checkpoint: the weights in fp16 (half the size), the config and the
+    processors (their statistics stay fp32) as they were; no optimizer or training state.
+
+    ``ACTPolicy.from_pretrained(out_dir)`` (and :class:`LeRobotPolicy`) load it as is: LeRobot loads
+    ``model.safetensors`` with ``safetensors.torch.load_model`` → ``load_state_dict``, which copies
+    each fp16 tensor into the fp32 parameter of a freshly built model, so the policy runs in fp32 with
+    fp16-rounded weights (actions agree with the original to ~1e-3 relative). Tensors whose values
+    do not fit fp16 are kept fp32. Returns ``out_dir``.
+    """
+    import torch
+    from safetensors.torch import load_file, save_file
+
+    src = resolve_pretrained_dir(checkpoint_dir)
+    dst = Path(out_dir).expanduser()
+    if dst.resolve() == src.resolve():
+        raise ValueError("export_compact needs an output directory other than the checkpoint")
+    target = {"float16": torch.float16, "bfloat16": torch.bfloat16}.get(dtype)
+    if target is None:
+        raise ValueError(f"dtype must be float16 or bfloat16, got {dtype!r}")
+    dst.mkdir(parents=True, exist_ok=True)
+    state = load_file(str(src / "model.safetensors"))
+    limit = torch.finfo(target).max
+    compact = {}
+    for name, t in state.items():
+        if t.is_floating_point() and t.dtype == torch.float32 and (t.numel() == 0 or t.abs().max() < limit):
+            compact[name] = t.to(target).contiguous()
+        else:
+            compact[name] = t.contiguous()
+    save_file(compact, str(dst / "model.safetensors"), metadata={"format": "pt", "harvest_bt": f"compact-{dtype}"})
+    for f in src.iterdir():
+        if f.is_file() and f.name not in ("model.safetensors", "train_config.json"):
+            shutil.copy2(f, dst / f.name)
+    return dst
+
+
+__all__ = [
+    "ACTION_KEY", "DEFAULT_IMAGE_SHAPE", "ENV_KEY", "IMAGE_KEY", "MASK_KEY", "METHODS", "MODEL_DEFAULTS",
+    "NORMALIZATION_MAPPING_NAMES", "STATE_KEY", "ChunkedFrames", "TrainReport", "downscale", "export_compact",
+    "last_checkpoint", "make_config", "method_inputs", "method_of", "open_dataset", "resolve_pretrained_dir",
+    "safe_stats", "train",
+]

@@ -1,0 +1,143 @@
+"""The LeRobot ACT policy driver (DESIGN §6): a trained checkpoint behind the ``Policy`` protocol.
+
+``LeRobotPolicy.from_checkpoint(path)`` loads ``ACTPolicy.from_pretrained`` and the pre/post
+processors saved with it (``make_pre_post_processors(config, pretrained_path=...)``, i.e.
+``PolicyProcessorPipeline.from_pretrained`` on ``policy_preprocessor.json`` /
+``policy_postprocessor.json``). ``predict(rgb, x_t, e_t)`` downscales the full-resolution wrist frame
+to the policy input with the same ``downscale`` the dataset side uses, normalises through the saved
+preprocessor, asks the model for its whole chunk (``predict_action_chunk``: the tree executes the
+first k itself, so LeRobot's ``select_action`` queue is not used), unnormalises and returns H×7
+float64 actions in the project's convention (DESIGN §3).
+
+Measured on this machine's CPU (2 shared cores), 96×128 input, the default model of
+:mod:`harvest_bt.learning.act`: ~20–30 ms per chunk, downscaling and processors included.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .act import ENV_KEY, IMAGE_KEY, MASK_KEY, STATE_KEY, downscale, method_of, resolve_pretrained_dir
+
+PREPROCESSOR_FILE = "policy_preprocessor.json"
+POSTPROCESSOR_FILE = "policy_postprocessor.json"
+
+
+class LeRobotPolicy:
+    """A LeRobot ACT checkpoint as a harvest-bt ``Policy``: (RGB, x_t, e_t) → H×7 chunk.
+
+    ``image_shape`` is the policy input (H, W) read from the checkpoint's config; ``method`` is
+    "hp-act" (e_t fed as ``observation.environment_state``), "act-rgb" (e_t ignored) or "act-mask"
+    (needs ``masks=`` on ``predict``).
+    """
+
+    def __init__(self, policy, preprocessor, postprocessor, checkpoint: Path, device: str = "cpu") -> None:
+        import torch
+
+        self._torch = torch
+        self.policy, self.preprocessor, self.postprocessor = policy, preprocessor, postprocessor
+        self.checkpoint, self.device = Path(checkpoint), device
+        config = policy.config
+        self.config = config
+        self.method = method_of(config)
+        image = config.input_features[IMAGE_KEY].shape  # (3, H, W)
+        self.image_shape = (int(image[1]), int(image[2]))
+        self.chunk_size = int(config.chunk_size)
+        self.uses_env_state = ENV_KEY in config.input_features
+        self.uses_masks = MASK_KEY in config.input_features
+        unknown = set(config.input_features) - {IMAGE_KEY, MASK_KEY, STATE_KEY, ENV_KEY}
+        if unknown:
+            raise ValueError(f"checkpoint {checkpoint} has inputs this driver cannot form: {sorted(unknown)}")
+        self.name = f"{self.method} (ACT, {self.checkpoint})"
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str = "cpu") -> "LeRobotPolicy":
+        """Load a checkpoint: a ``pretrained_model`` directory, a step directory holding one, or a
+        training output directory (its ``checkpoints/last``). One-line FileNotFoundError when the
+        directory, its weights or its processor files are missing."""
+        from lerobot.configs.policies import PreTrainedConfig
+        from lerobot.policies import make_pre_post_processors
+        from lerobot.policies.act.modeling_act import ACTPolicy
+
+        pretrained = resolve_pretrained_dir(path)
+        for name in (PREPROCESSOR_FILE, POSTPROCESSOR_FILE):
+            if not (pretrained / name).is_file():
+                raise FileNotFoundError(f"{pretrained} has no {name}: a policy checkpoint must carry the "
+                                        "processors it was trained with (normalisation statistics)")
+        config = PreTrainedConfig.from_pretrained(pretrained)
+        if config.type != "act":
+            raise ValueError(f"{pretrained} holds a {config.type!r} policy, not ACT")
+        if IMAGE_KEY not in (config.input_features or {}):
+            raise ValueError(f"{pretrained}: the policy has no {IMAGE_KEY} input")
+        config.device = device
+        policy = ACTPolicy.from_pretrained(pretrained, config=config)
+        policy.to(device)
+        policy.eval()
+        preprocessor, postprocessor = make_pre_post_processors(
+            config, pretrained_path=str(pretrained),
+            preprocessor_overrides={"device_processor": {"device": device}})
+        return cls(policy, preprocessor, postprocessor, pretrained, device=device)
+
+    def reset(self) -> None:
+        """Forget any state between attempts (ACT's action queue; stateful processor steps)."""
+        self.policy.reset()
+        self.preprocessor.reset()
+        self.postprocessor.reset()
+
+    def observation(self, rgb: np.ndarray, x_t: np.ndarray, e_t: np.ndarray,
+                    masks: np.ndarray | None = None) -> dict:
+        """The raw observation batch (before the preprocessor): images float (1, 3, H, W) in [0, 1]
+        at the policy input size, state (1, 7), environment_state (1, 8) for hp-act."""
+        torch = self._torch
+        rgb = np.asarray(rgb)
+        if rgb.ndim != 3 or rgb.shape[2] != 3:
+            raise ValueError(f"rgb must be H×W×3, got shape {rgb.shape}")
+        x_t = np.asarray(x_t, dtype=np.float32).reshape(-1)
+        e_t = np.asarray(e_t, dtype=np.float32).reshape(-1)
+        if x_t.shape != (7,):
+            raise ValueError(f"x_t must have 7 entries, got {x_t.shape[0]}")
+        if e_t.shape != (8,):
+            raise ValueError(f"e_t must have 8 entries, got {e_t.shape[0]}")
+        batch = {IMAGE_KEY: _image_tensor(torch, downscale(_as_uint8(rgb), self.image_shape)),
+                 STATE_KEY: torch.from_numpy(x_t)[None]}
+        if self.uses_env_state:
+            batch[ENV_KEY] = torch.from_numpy(e_t)[None]
+        if self.uses_masks:
+            if masks is None:
+                raise ValueError(f"{self.method} needs the fruit-mask image: call predict(..., masks=...)")
+            m = np.asarray(masks)
+            if m.ndim == 2:
+                m = np.repeat(m[..., None], 3, axis=2)
+            if m.dtype == bool or (m.dtype != np.uint8 and m.max() <= 1):
+                m = (m > 0).astype(np.uint8) * 255
+            batch[MASK_KEY] = _image_tensor(torch, downscale(_as_uint8(m), self.image_shape))
+        return batch
+
+    def predict(self, rgb: np.ndarray, x_t: np.ndarray, e_t: np.ndarray,
+                masks: np.ndarray | None = None) -> np.ndarray:
+        """The chunk of H actions (H×7 float64, DESIGN §3) for one observation."""
+        torch = self._torch
+        batch = self.observation(rgb, x_t, e_t, masks)
+        with torch.inference_mode():
+            batch = self.preprocessor(batch)
+            actions = self.policy.predict_action_chunk(batch)  # (1, H, 7), normalised
+            actions = self.postprocessor(actions)
+        return np.asarray(actions[0].detach().cpu().numpy(), dtype=np.float64)
+
+
+def _as_uint8(img: np.ndarray) -> np.ndarray:
+    if img.dtype == np.uint8:
+        return img
+    if np.issubdtype(img.dtype, np.floating) and img.size and float(np.nanmax(img)) <= 1.0:
+        img = img * 255.0
+    return np.clip(np.nan_to_num(img), 0, 255).astype(np.uint8)
+
+
+def _image_tensor(torch, img: np.ndarray):
+    """uint8 H×W×3 → float (1, 3, H, W) in [0, 1], as LeRobot's training loop feeds images."""
+    return torch.from_numpy(np.ascontiguousarray(img)).permute(2, 0, 1).to(torch.float32).div_(255.0)[None]
+
+
+__all__ = ["LeRobotPolicy"]
