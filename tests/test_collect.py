@@ -185,3 +185,12 @@ def test_failed_demonstrations_are_dropped_with_their_reason(tmp_path):
     # an empty dataset resumes too, with the next try
     again = collect(root, 1, progress=False, max_tries=1, image_shape=SHAPE, params={"attempt_budget": 0.5})
     assert again.dropped == 1 and json.loads((root / CHECKPOINT_FILE).read_text())["next_try"] == 2
+
+
+def test_varied_targets_take_the_nearest_fruit_on_every_other_try():
+    from harvest_bt.learning.collect import try_overrides
+
+    varied, scheduler = {"targets": "varied"}, {"targets": "scheduler"}
+    assert try_overrides(0, varied, {"max_attempts": 1}) == {"max_attempts": 1}
+    assert try_overrides(1, varied, {"max_attempts": 1}) == {"max_attempts": 1, "w_o": 0.0}
+    assert try_overrides(1, scheduler, {"max_attempts": 1}) == {"max_attempts": 1}

@@ -65,6 +65,8 @@ OPTIONS = {
     "profile": "sim",
     "config": None,                       # dict merged into the profile's config (one level deep)
     "params": None,                       # tree parameter overrides (max_attempts is always 1)
+    "targets": "varied",                  # "varied": every other try picks the nearest fruit (w_o = 0);
+                                          # "scheduler": always the eq. (8) choice (least occluded first)
     "trees": None,                        # extra tree files/dirs, as `--trees`
     "max_tries": None,                    # tries this call may make; default 2·episodes + 20
     "checkpoint_every": 10,               # kept episodes between finalize/resume checkpoints
@@ -319,13 +321,24 @@ def _settings(seed: int, options: dict[str, Any]) -> dict[str, Any]:
     settings["image_shape"] = shape
     if int(settings["checkpoint_every"]) < 1:
         raise ValueError("checkpoint_every must be ≥ 1")
+    if settings["targets"] not in ("varied", "scheduler"):
+        raise ValueError(f"targets must be 'varied' or 'scheduler', got {settings['targets']!r}")
     return settings
+
+
+def try_overrides(index: int, settings: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """The tree overrides of try ``index``. With one attempt per fresh layout the scheduler of eq. (8)
+    always takes the least-occluded fruit, so the demonstrations would never show an occluded one;
+    ``targets: varied`` makes every other try take the nearest fruit instead (w_o = 0), whatever its φ."""
+    if settings["targets"] == "varied" and index % 2 == 1:
+        return {**overrides, "w_o": 0.0}
+    return overrides
 
 
 def _identity(settings: dict[str, Any]) -> dict[str, Any]:
     """What must not change between the sessions of one collection."""
     return {"seed": settings["seed"], "tree": settings["tree"], "profile": settings["profile"],
-            "config": settings["config"] or {}, "params": settings["params"] or {},
+            "config": settings["config"] or {}, "params": settings["params"] or {}, "targets": settings["targets"],
             "image_shape": list(settings["image_shape"]), "use_videos": bool(settings["use_videos"]),
             "fps": FPS, "task": TASK}
 
@@ -429,7 +442,8 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
         with _sigterm_as_interrupt():
             while report.total_episodes < int(episodes) and report.tries < max_tries:
                 index = next_try
-                outcome = _run_try(index, episode_seed(settings["seed"], index), library, settings, overrides)
+                outcome = _run_try(index, episode_seed(settings["seed"], index), library, settings,
+                                   try_overrides(index, settings, overrides))
                 with _interrupts_deferred():
                     entry = {"try": index, "seed": outcome.seed, "layout": outcome.layout, "kept": outcome.success,
                              "reason": outcome.reason, "frames": len(outcome.frames), "end_reason": outcome.end_reason,
