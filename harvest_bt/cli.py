@@ -210,6 +210,19 @@ def cmd_train_policy(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_eval(args: argparse.Namespace) -> int:
+    from harvest_bt.learning.evaluate import evaluate, parse_methods
+
+    try:
+        methods = parse_methods(args.methods)
+        report = evaluate(methods, Path(args.out), cases=args.cases, seed=args.seed, tree=args.tree,
+                          progress=True, trees=args.trees)
+    except (FileNotFoundError, ValueError) as err:
+        raise UsageError(str(err)) from err
+    print(report.format())
+    return 130 if report.interrupted else (0 if report.complete else EXIT_FAULT)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script."""
     parser = build_parser()
@@ -300,6 +313,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory (LeRobot checkpoint layout)")
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
     p.set_defaults(func=cmd_train_policy)
+
+    p = with_trees(sub.add_parser("eval", help="evaluate methods on the preset layouts (the paper's Tables I and II)"))
+    p.add_argument("--methods", required=True,
+                   help="name=CHECKPOINT,... (an ACT checkpoint per method); 'demonstrator' = the scripted demonstrator")
+    p.add_argument("--cases", type=int, default=25, help="attempts per method")
+    p.add_argument("--seed", type=int, default=0, help="varies the sensor and detector noise reproducibly")
+    p.add_argument("--tree", default="harvest")
+    p.add_argument("--out", default="runs/eval")
+    p.set_defaults(func=cmd_eval)
     return parser
 
 

@@ -1,0 +1,543 @@
+"""The paper's evaluation (Section IV-B/C, Tables I and II): every method on the same cases.
+
+``evaluate(methods, out_dir, cases=25, seed=0)`` runs, for each method, the tree on the four preset
+layouts of the sim profile in turn (``sparse``, ``moderate``, ``dense``, ``clustered``: 25 fruits,
+never used for demonstrations). On each layout the tree runs the loop of Algorithm 1 until the
+candidate set is empty (or the method has ``cases`` attempts: the episode gets ``max_attempts`` = the
+attempts still needed). One attempt is one case; the 10 s attempt budget is the tree's
+``attempt_budget``. When a round over the presets gives fewer than ``cases`` attempts, the presets
+are run again with another noise seed (derived from ``seed`` and the round), up to ``max_rounds``
+rounds; a method that still has fewer is reported as incomplete. Every method sees the same
+sequence of (layout, noise seed) episodes, so the cases are the same up to what the method does.
+
+A method is a policy spec: ``None`` or ``"demonstrator"`` (the scripted demonstrator of the profile)
+or a path to an ACT checkpoint (``{type: act, checkpoint: PATH}``, loaded once per method).
+
+Files in ``out_dir`` (rewritten after every episode, so an interrupted evaluation keeps what it had):
+
+- ``<method>/attempts.jsonl``: every attempt record (:mod:`harvest_bt.behaviours.episode`) plus
+  ``method``, ``layout``, ``round``, ``episode``, ``noise_seed``; appended as each attempt ends.
+- ``<method>/episodes.jsonl``: one line per episode (layout, round, seed, attempts, end reason, wall).
+- ``<method>/runs/<round>-<layout>/``: the run dumps of each episode, only with ``dumps=True``.
+- ``table1.{md,csv,json}``: methods × success, approach success, mean cycle time over successes,
+  attempts, failure reasons (:func:`harvest_bt.metrics.summarise`); a method that crashed says
+  ``failed: <reason>``.
+- ``table2.{md,csv,json}``: success, approach success and mean cycle time by occlusion level φ.
+- ``table1.png`` (success and approach success per method), ``table2.png`` (success by φ bin).
+- ``eval.json``: the settings, the episode plan, per-method status, wall time.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import io
+import json
+import logging
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from harvest_bt.metrics import PHI_BINS, summarise
+
+log = logging.getLogger("harvest_bt.evaluate")
+
+#: the evaluation layouts, in the order they are run (drivers/sim/layouts.py)
+EVAL_LAYOUTS = ("sparse", "moderate", "dense", "clustered")
+DEMONSTRATOR = "demonstrator"
+DASH = "—"
+
+
+@dataclass
+class MethodResult:
+    """One method's evaluation: its attempts (with method/layout/round), summary and status."""
+
+    name: str
+    spec: str | None
+    attempts: list[dict[str, Any]] = field(default_factory=list)
+    episodes: list[dict[str, Any]] = field(default_factory=list)
+    error: str | None = None          # one line; set when the method crashed (its row says "failed")
+    policy_name: str | None = None
+    wall_s: float = 0.0
+
+    @property
+    def summary(self) -> dict[str, Any]:
+        return summarise(self.attempts)
+
+    @property
+    def failed(self) -> bool:
+        return self.error is not None
+
+
+@dataclass
+class EvalReport:
+    """What :func:`evaluate` produced."""
+
+    methods: dict[str, MethodResult]
+    cases: int
+    seed: int
+    out_dir: Path
+    files: dict[str, Path] = field(default_factory=dict)
+    wall_s: float = 0.0
+    interrupted: bool = False
+
+    @property
+    def summaries(self) -> dict[str, dict[str, Any]]:
+        return {name: m.summary for name, m in self.methods.items()}
+
+    @property
+    def complete(self) -> bool:
+        """Every method ran without a crash and reached ``cases`` attempts."""
+        return not self.interrupted and all(not m.failed and len(m.attempts) >= self.cases
+                                            for m in self.methods.values())
+
+    def format(self) -> str:
+        """Table I as Markdown, then where the files are."""
+        lines = [table1_markdown(self.methods, self.cases).rstrip()]
+        state = "interrupted" if self.interrupted else ("complete" if self.complete else "incomplete")
+        lines.append(f"evaluation {state}: {len(self.methods)} method(s), {self.cases} cases each, "
+                     f"seed {self.seed}, {self.wall_s:.1f} s wall; output: {self.out_dir}")
+        return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------------
+# the plan: which (round, layout, noise seed) episodes, in order
+
+
+def round_seed(seed: int, round_index: int) -> int:
+    """The sensor/detector noise seed of round ``round_index`` (round 0 uses ``seed`` itself)."""
+    if round_index == 0:
+        return int(seed)
+    return int(np.random.SeedSequence([int(seed), int(round_index), 0xE7A1]).generate_state(1, dtype=np.uint32)[0]
+               % (2**31 - 16))
+
+
+def episode_plan(seed: int, max_rounds: int, layouts: tuple[str, ...] = EVAL_LAYOUTS) -> list[dict[str, Any]]:
+    """The episodes every method runs, in order, until it has its cases."""
+    return [{"round": r, "layout": name, "noise_seed": round_seed(seed, r)}
+            for r in range(max_rounds) for name in layouts]
+
+
+def policy_config(spec: str | os.PathLike | None) -> dict[str, Any]:
+    """A method's policy spec as the sim profile's ``policy`` config."""
+    if spec is None or str(spec) == DEMONSTRATOR:
+        return {"type": DEMONSTRATOR}
+    return {"type": "act", "checkpoint": str(spec)}
+
+
+def parse_methods(text: str) -> dict[str, str | None]:
+    """``hp-act=runs/train-hp-act,act-rgb=PATH,demonstrator`` → ``{name: spec}`` (the CLI's ``--methods``)."""
+    methods: dict[str, str | None] = {}
+    for item in (s.strip() for s in text.split(",")):
+        if not item:
+            continue
+        name, sep, spec = item.partition("=")
+        name, spec = name.strip(), spec.strip()
+        if not name:
+            raise ValueError(f"--methods: empty method name in {item!r}")
+        if sep and not spec:
+            raise ValueError(f"--methods: {name!r} has an empty checkpoint path")
+        if name in methods:
+            raise ValueError(f"--methods: method {name!r} given twice")
+        methods[name] = spec if sep else (None if name == DEMONSTRATOR else name)
+    if not methods:
+        raise ValueError("--methods: no method given")
+    return methods
+
+
+def one_line(exc: BaseException) -> str:
+    """``Type: first line of the message``, at most 240 characters; a node fault names its leaf."""
+    inner, path = getattr(exc, "error", None), getattr(exc, "path", None)
+    if isinstance(inner, BaseException) and isinstance(path, str):  # NodeExecutionError: the leaf, then the cause
+        return one_line_text(f"node {path.rsplit('/', 1)[-1]} ({getattr(exc, 'phase', '?')}): {one_line(inner)}")
+    text = str(exc).strip().splitlines()
+    msg = f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+    return one_line_text(msg)
+
+
+def one_line_text(msg: str, limit: int = 240) -> str:
+    msg = " ".join(msg.split())
+    return msg if len(msg) <= limit else msg[:limit - 3] + "..."
+
+
+# --------------------------------------------------------------------------------------------------
+# formatting (the paper's tables)
+
+
+def fmt_pct(x: float | None) -> str:
+    """A rate as percent: no decimal when whole (88), else one (88.5); ``—`` when undefined."""
+    if x is None:
+        return DASH
+    p = round(100.0 * x, 1)
+    return f"{p:.0f}" if p == int(p) else f"{p:.1f}"
+
+
+def fmt_s(x: float | None) -> str:
+    return DASH if x is None else f"{x:.1f}"
+
+
+def _cell(text: Any) -> str:
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def _reasons(summary: dict[str, Any]) -> str:
+    items = sorted(summary["failure_reasons"].items(), key=lambda kv: (-kv[1], str(kv[0])))
+    return ", ".join(f"{r} ×{n}" for r, n in items)
+
+
+def phi_label(lo: float, hi: float, plain: bool = False) -> str:
+    """``φ ∈ [0.25, 0.50)`` (the last bin closed: ``[0.75, 1.00]``); ``plain``: ``[0.25,0.50)`` (ASCII, plots)."""
+    close = "]" if hi == PHI_BINS[-1][1] else ")"
+    return f"[{lo:.2f},{hi:.2f}{close}" if plain else f"φ ∈ [{lo:.2f}, {hi:.2f}{close}"
+
+
+def _bins(attempts: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Table II rows: metrics.summarise's φ bins, with each bin's mean cycle time (summarise of the bin)."""
+    from harvest_bt.metrics import phi_bin
+
+    out = []
+    for i, b in enumerate(summarise(attempts)["by_occlusion"]):
+        group = summarise([a for a in attempts if phi_bin(a["phi"]) == i])
+        out.append(dict(b, successes=group["successes"], mean_cycle_time_s=group["mean_cycle_time_s"]))
+    return out
+
+
+def table1_rows(methods: dict[str, MethodResult], cases: int) -> list[dict[str, Any]]:
+    rows = []
+    for name, m in methods.items():
+        s = m.summary
+        rows.append({"method": name, "spec": m.spec, "policy": m.policy_name,
+                     "status": "failed" if m.failed else ("complete" if s["attempts"] >= cases else "incomplete"),
+                     "error": m.error, "attempts": s["attempts"], "cases": cases, "successes": s["successes"],
+                     "success_rate": s["success_rate"], "approach_rate": s["approach_rate"],
+                     "mean_cycle_time_s": s["mean_cycle_time_s"], "failure_reasons": s["failure_reasons"],
+                     "episodes": len(m.episodes), "wall_s": round(m.wall_s, 2)})
+    return rows
+
+
+def table1_markdown(methods: dict[str, MethodResult], cases: int) -> str:
+    lines = ["| Method | Success (%) | Approach Success (%) | Cycle time (s) | Attempts | Failure reasons |",
+             "|---|:-:|:-:|:-:|:-:|---|"]
+    for row in table1_rows(methods, cases):
+        attempts = str(row["attempts"]) if row["attempts"] >= cases else f"{row['attempts']} of {cases}"
+        if row["status"] == "failed":
+            cells = [row["method"], f"failed: {row['error']}", DASH, DASH, attempts, _reasons(row)]
+        else:
+            cells = [row["method"], fmt_pct(row["success_rate"]), fmt_pct(row["approach_rate"]),
+                     fmt_s(row["mean_cycle_time_s"]), attempts, _reasons(row)]
+        lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def table2_rows(methods: dict[str, MethodResult]) -> list[dict[str, Any]]:
+    rows = []
+    for name, m in methods.items():
+        for b in _bins(m.attempts):
+            rows.append({"method": name, "status": "failed" if m.failed else "ok", "phi_range": b["phi_range"],
+                         "attempts": b["attempts"], "successes": b["successes"], "success_rate": b["success_rate"],
+                         "approach_rate": b["approach_rate"], "mean_cycle_time_s": b["mean_cycle_time_s"]})
+    return rows
+
+
+def table2_markdown(methods: dict[str, MethodResult]) -> str:
+    out = []
+    rows = table2_rows(methods)
+    for name, m in methods.items():
+        out.append(f"### {name}" + (f" (failed: {_cell(m.error)})" if m.failed else ""))
+        out.append("")
+        out.append("| Occlusion level | Success (%) | Approach Success (%) | Avg. (s) | Attempts |")
+        out.append("|---|:-:|:-:|:-:|:-:|")
+        for r in (r for r in rows if r["method"] == name):
+            out.append("| " + " | ".join([phi_label(*r["phi_range"]), fmt_pct(r["success_rate"]),
+                                          fmt_pct(r["approach_rate"]), fmt_s(r["mean_cycle_time_s"]),
+                                          str(r["attempts"])]) + " |")
+        out.append("")
+    return "\n".join(out)
+
+
+def _csv(rows: list[dict[str, Any]], columns: list[str]) -> str:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        values = []
+        for c in columns:
+            v = row.get(c)
+            if isinstance(v, (dict, list)):
+                v = json.dumps(v, ensure_ascii=False)
+            values.append("" if v is None else v)
+        writer.writerow(values)
+    return buf.getvalue()
+
+
+# --------------------------------------------------------------------------------------------------
+# plots (OpenCV, a declared dependency: no matplotlib needed)
+
+
+def bar_chart(path: Path, title: str, groups: list[str], series: list[tuple[str, list[float | None]]],
+              width: int = 900, height: int = 480) -> None:
+    """Grouped bars of percentages (0–100); a missing value draws no bar and says ``n/a``."""
+    import cv2
+
+    colours = [(180, 119, 31), (14, 127, 255), (44, 160, 44), (40, 39, 214), (189, 103, 148)]  # BGR
+    img = np.full((height, width, 3), 255, np.uint8)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    left, right, top, bottom = 60, 20, 50, 80
+    x0, x1, y0, y1 = left, width - right, top, height - bottom
+    cv2.putText(img, title, (left, 30), font, 0.7, (0, 0, 0), 2, cv2.LINE_AA)
+    for pct in range(0, 101, 20):
+        y = int(y1 - (y1 - y0) * pct / 100)
+        cv2.line(img, (x0, y), (x1, y), (225, 225, 225), 1)
+        cv2.putText(img, f"{pct}", (x0 - 40, y + 5), font, 0.45, (60, 60, 60), 1, cv2.LINE_AA)
+    cv2.line(img, (x0, y1), (x1, y1), (0, 0, 0), 1)
+    cv2.line(img, (x0, y0), (x0, y1), (0, 0, 0), 1)
+    n_groups, n_series = max(1, len(groups)), max(1, len(series))
+    group_w = (x1 - x0) / n_groups
+    bar_w = group_w * 0.8 / n_series
+    for g, label in enumerate(groups):
+        gx = x0 + g * group_w + group_w * 0.1
+        for s, (_, values) in enumerate(series):
+            v = values[g] if g < len(values) else None
+            bx = int(gx + s * bar_w)
+            if v is None:
+                cv2.putText(img, "n/a", (bx + 2, y1 - 6), font, 0.4, (120, 120, 120), 1, cv2.LINE_AA)
+                continue
+            by = int(y1 - (y1 - y0) * max(0.0, min(100.0, v)) / 100)
+            cv2.rectangle(img, (bx, by), (int(bx + bar_w) - 2, y1), colours[s % len(colours)], -1)
+            cv2.putText(img, fmt_pct(v / 100), (bx, by - 4), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+        text = label if len(label) <= 22 else label[:21] + "."
+        (tw, _), _ = cv2.getTextSize(text, font, 0.45, 1)
+        cv2.putText(img, text, (int(x0 + g * group_w + group_w / 2 - tw / 2), y1 + 20), font, 0.45, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+    lx = left
+    for s, (name, _) in enumerate(series):
+        cv2.rectangle(img, (lx, height - 30), (lx + 14, height - 16), colours[s % len(colours)], -1)
+        cv2.putText(img, name, (lx + 20, height - 18), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+        lx += 30 + cv2.getTextSize(name, font, 0.45, 1)[0][0]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    ok, data = cv2.imencode(".png", img)
+    if not ok:  # pragma: no cover - OpenCV always encodes a uint8 image
+        raise RuntimeError(f"cannot encode {path}")
+    path.write_bytes(data.tobytes())
+
+
+def _pct_or_none(x: float | None) -> float | None:
+    return None if x is None else 100.0 * x
+
+
+# --------------------------------------------------------------------------------------------------
+# writing
+
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def write_tables(methods: dict[str, MethodResult], out_dir: Path, cases: int, extra: dict[str, Any] | None = None
+                 ) -> dict[str, Path]:
+    """Write Tables I and II (md/csv/json) and their plots into ``out_dir``; returns the paths."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = {k: out_dir / k.replace("_", ".") for k in
+             ("table1_md", "table1_csv", "table1_json", "table1_png", "table2_md", "table2_csv", "table2_json",
+              "table2_png")}
+    rows1 = table1_rows(methods, cases)
+    _write_text_atomic(files["table1_md"], "# Table I: harvesting performance\n\n" + table1_markdown(methods, cases))
+    _write_text_atomic(files["table1_csv"], _csv(rows1, ["method", "status", "success_rate", "approach_rate",
+                                                         "mean_cycle_time_s", "attempts", "successes", "cases",
+                                                         "failure_reasons", "error", "spec", "policy"]))
+    _write_text_atomic(files["table1_json"], json.dumps({"cases": cases, **(extra or {}), "methods": rows1},
+                                                        indent=1, ensure_ascii=False))
+    rows2 = table2_rows(methods)
+    _write_text_atomic(files["table2_md"], "# Table II: by occlusion index φ\n\n" + table2_markdown(methods))
+    _write_text_atomic(files["table2_csv"], _csv(rows2, ["method", "status", "phi_range", "attempts", "successes",
+                                                         "success_rate", "approach_rate", "mean_cycle_time_s"]))
+    _write_text_atomic(files["table2_json"], json.dumps({"bins": [list(b) for b in PHI_BINS], "rows": rows2},
+                                                        indent=1, ensure_ascii=False))
+    names = list(methods)
+    bar_chart(files["table1_png"], "Table I: success and approach success (%)", names,
+              [("success", [_pct_or_none(r["success_rate"]) for r in rows1]),
+               ("approach success", [_pct_or_none(r["approach_rate"]) for r in rows1])])
+    bar_chart(files["table2_png"], "Table II: success (%) by occlusion index phi",
+              [phi_label(lo, hi, plain=True) for lo, hi in PHI_BINS],
+              [(name, [_pct_or_none(r["success_rate"]) for r in rows2 if r["method"] == name]) for name in names])
+    return files
+
+
+# --------------------------------------------------------------------------------------------------
+# running
+
+
+def _safe_dirname(name: str) -> str:
+    keep = "".join(c if c.isalnum() or c in "-_." else "_" for c in name).strip(".")
+    return keep or "method"
+
+
+def _jsonable(value: Any) -> Any:
+    return json.loads(json.dumps(value, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
+
+
+def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, seed: int = 0, tree: str = "harvest",
+             progress: bool = True, profile: str = "sim", max_rounds: int = 4, dumps: bool = False,
+             trees: list[str] | None = None, params: dict[str, Any] | None = None,
+             max_ticks: int = 200_000) -> EvalReport:
+    """Evaluate each method on ``cases`` attempts over the preset layouts; write the tables (see the module doc).
+
+    ``methods``: name → ``None``/``"demonstrator"`` (scripted demonstrator) or an ACT checkpoint path.
+    ``seed`` sets the sensor/detector noise (round 0 uses it, later rounds derive theirs from it).
+    ``max_rounds``: passes over the 4 presets at most. ``dumps``: also write each episode's run dumps
+    (ticks.jsonl, replay.html, trace.npz, overlays; large). ``params``: tree parameter overrides
+    (``max_attempts`` is set per episode). A method that crashes is recorded as failed and the
+    others still run. Ctrl-C stops after writing what was done (``interrupted=True``).
+    """
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from tqdm import tqdm
+
+    from harvest_bt.drivers.profiles import load_profile
+    from harvest_bt.drivers.sim.profile import make_policy
+    from harvest_bt.run import run_tree
+    from harvest_bt.tree.loader import TreeLibrary, default_tree_paths
+
+    t_start = time.perf_counter()
+    out_dir = Path(out_dir)
+    cases = int(cases)
+    if cases < 1:
+        raise ValueError("cases must be ≥ 1")
+    if not methods:
+        raise ValueError("no method to evaluate")
+    dirs = {name: _safe_dirname(name) for name in methods}
+    if len(set(dirs.values())) != len(dirs):
+        raise ValueError(f"method names collide as folder names: {sorted(methods)}")
+    library = TreeLibrary.load(default_tree_paths() + [Path(p) for p in (trees or [])])
+    base_profile = load_profile(profile)
+    if "layout" not in base_profile.config or "policy" not in base_profile.config:
+        raise ValueError(f"profile '{base_profile.name}' has no layouts/policy: the evaluation needs the sim profile")
+    scope = library.params_of(tree)
+    overrides = {k: v for k, v in base_profile.params.items() if k in scope}
+    overrides.update(params or {})
+    library.build(tree, overrides=dict(overrides, max_attempts=1))  # bad overrides fail here, before any run
+    plan = episode_plan(seed, max_rounds)
+    results = {name: MethodResult(name=name, spec=None if spec is None else str(spec)) for name, spec in methods.items()}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    settings = {"cases": cases, "seed": int(seed), "tree": tree, "profile": base_profile.name,
+                "max_rounds": max_rounds, "layouts": list(EVAL_LAYOUTS), "overrides": _jsonable(overrides),
+                "methods": {n: results[n].spec for n in methods}}
+    report = EvalReport(methods=results, cases=cases, seed=int(seed), out_dir=out_dir)
+
+    def write_all(current: str | None = None) -> None:
+        report.wall_s = time.perf_counter() - t_start
+        report.files.update(write_tables(results, out_dir, cases, extra={"seed": int(seed), "tree": tree}))
+        state = dict(settings, plan=plan, wall_s=round(report.wall_s, 2), interrupted=report.interrupted,
+                     running=current, status={n: {"attempts": len(m.attempts), "episodes": len(m.episodes),
+                                                  "error": m.error} for n, m in results.items()})
+        report.files["eval_json"] = out_dir / "eval.json"
+        _write_text_atomic(report.files["eval_json"], json.dumps(state, indent=1, ensure_ascii=False))
+
+    for name in methods:  # fresh logs: an evaluation folder is one evaluation
+        mdir = out_dir / dirs[name]
+        mdir.mkdir(parents=True, exist_ok=True)
+        for f in ("attempts.jsonl", "episodes.jsonl"):
+            (mdir / f).write_text("")
+        report.files[f"{name}/attempts"] = mdir / "attempts.jsonl"
+        report.files[f"{name}/episodes"] = mdir / "episodes.jsonl"
+    write_all()
+
+    bar = tqdm(total=len(methods) * cases, unit="case", dynamic_ncols=True, desc="eval",
+               disable=None if progress else True)  # None: no bar off a terminal; the lines still print
+    say = bar.write if progress else (lambda s: None)
+    try:
+        for name, spec in methods.items():
+            m = results[name]
+            mdir = out_dir / dirs[name]
+            t_method = time.perf_counter()
+            cached_policy = None
+            pconfig = policy_config(spec)
+            try:
+                if pconfig["type"] != DEMONSTRATOR:  # load the checkpoint once; every episode reuses it
+                    cached_policy = make_policy(dict(pconfig), 12.0, int(seed))
+                    m.policy_name = getattr(cached_policy, "name", type(cached_policy).__name__)
+            except Exception as exc:  # a checkpoint that does not load: this method fails, the others run
+                m.error = f"policy does not load: {one_line(exc)}"
+                say(f"{name}: failed: {m.error}")
+                bar.update(cases)
+                write_all()
+                continue
+            for episode_index, ep in enumerate(plan):
+                needed = cases - len(m.attempts)
+                if needed <= 0:
+                    break
+                t_ep = time.perf_counter()
+                meta = {"method": name, "layout": ep["layout"], "round": ep["round"], "episode": episode_index,
+                        "noise_seed": ep["noise_seed"]}
+                before = len(m.attempts)
+
+                def on_attempt(record: dict[str, Any], meta=meta, mdir=mdir, m=m) -> None:
+                    row = _jsonable(dict(record, **meta))
+                    m.attempts.append(row)
+                    with open(mdir / "attempts.jsonl", "a") as fh:
+                        fh.write(json.dumps(row, ensure_ascii=False) + "\n")
+                    bar.update(1)
+
+                drivers = None
+                end_reason, error = None, None
+                try:
+                    prof = copy.deepcopy(base_profile)
+                    prof.config["layout"] = ep["layout"]
+                    prof.config["policy"] = dict(prof.config.get("policy") or {}) \
+                        if cached_policy is None else {"type": DEMONSTRATOR}
+                    drivers = prof.build(seed=ep["noise_seed"])
+                    if cached_policy is not None:
+                        cached_policy.reset()
+                        drivers.policy = cached_policy
+                    m.policy_name = m.policy_name or getattr(drivers.policy, "name", type(drivers.policy).__name__)
+                    run_dir = mdir / "runs" / f"{ep['round']}-{ep['layout']}" if dumps else None
+                    run = run_tree(library, tree, drivers, out_dir=run_dir, overrides=dict(overrides, max_attempts=needed),
+                                   max_ticks=max_ticks, on_attempt=on_attempt)
+                    # attempts recorded at the last tick may not have reached on_attempt: take them from the report
+                    for record in run.attempts[len(m.attempts) - before:]:
+                        on_attempt(record)
+                    end_reason = run.end_reason
+                    if run.error is not None:
+                        error = f"fault on {ep['layout']} (round {ep['round']}): {one_line(run.error)}"
+                except Exception as exc:  # the policy (or a driver) raised: the method fails, the others run
+                    error = f"crash on {ep['layout']} (round {ep['round']}): {one_line(exc)}"
+                    log.debug("method %s crashed", name, exc_info=True)
+                finally:
+                    renderer = getattr(drivers, "extras", {}).get("renderer") if drivers is not None else None
+                    if renderer is not None and hasattr(renderer, "close"):
+                        try:
+                            renderer.close()
+                        except Exception:  # pragma: no cover - closing is best effort
+                            pass
+                got = m.attempts[before:]
+                episode = dict(meta, attempts=len(got), successes=sum(1 for a in got if a["success"]),
+                               end_reason=end_reason, error=error, wall_s=round(time.perf_counter() - t_ep, 2))
+                m.episodes.append(episode)
+                with open(mdir / "episodes.jsonl", "a") as fh:
+                    fh.write(json.dumps(episode, ensure_ascii=False) + "\n")
+                m.wall_s = time.perf_counter() - t_method
+                s = m.summary
+                say(f"{name}: {ep['layout']} (round {ep['round']}): {len(got)} attempt(s) this episode; "
+                    f"{s['attempts']}/{cases} attempts, {s['successes']} successes"
+                    + (f"; FAILED: {error}" if error else ""))
+                if error is not None:
+                    m.error = error
+                    write_all(current=name)
+                    break
+                write_all(current=name)
+            m.wall_s = time.perf_counter() - t_method
+            if not m.failed and len(m.attempts) < cases:
+                say(f"{name}: only {len(m.attempts)} of {cases} cases in {max_rounds} round(s) over the presets")
+            bar.update(max(0, cases - min(cases, len(m.attempts))))  # the bar counts a method's cases as done
+    except KeyboardInterrupt:
+        report.interrupted = True
+        say("interrupted: writing what was done")
+    finally:
+        bar.close()
+        write_all()
+    return report

@@ -1,0 +1,147 @@
+"""The evaluation command's core (harvest_bt.learning.evaluate): cases, tables, plots, failed methods."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import cv2
+import pytest
+
+from harvest_bt.learning import evaluate as ev
+from harvest_bt.metrics import summarise
+
+
+class CrashingPolicy:
+    """A policy that raises on its first query (a policy bug met mid-run)."""
+
+    name = "crashing"
+
+    def reset(self) -> None:
+        pass
+
+    def predict(self, rgb, x_t, e_t):
+        raise RuntimeError("boom in predict\nsecond line of the message")
+
+
+@pytest.fixture(scope="module")
+def evaluated(tmp_path_factory):
+    """One short evaluation on the sim (~10 s): the demonstrator for 3 cases, a checkpoint that does
+    not exist, and a policy that raises inside the tree."""
+    from harvest_bt.drivers.sim import profile as sim_profile
+
+    real = sim_profile.make_policy
+
+    def make_policy(config, control_rate, seed):
+        if config.get("checkpoint") == "crashing-policy":
+            return CrashingPolicy()
+        return real(config, control_rate, seed)
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(sim_profile, "make_policy", make_policy)
+    out = tmp_path_factory.mktemp("eval")
+    try:
+        report = ev.evaluate({"demonstrator": None, "missing": str(out / "no-such-checkpoint"),
+                              "crashy": "crashing-policy"}, out, cases=3, seed=0, progress=False)
+    finally:
+        mp.undo()
+    return report, out
+
+
+def _attempts(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def test_demonstrator_cases_and_tables(evaluated):
+    report, out = evaluated
+    logged = _attempts(out / "demonstrator" / "attempts.jsonl")
+    assert len(logged) == 3
+    assert all(a["method"] == "demonstrator" and a["layout"] in ev.EVAL_LAYOUTS and a["round"] == 0 for a in logged)
+    expected = summarise(logged)
+    assert report.summaries["demonstrator"] == expected
+    assert not report.methods["demonstrator"].failed
+
+    table1 = json.loads((out / "table1.json").read_text())
+    row = next(r for r in table1["methods"] if r["method"] == "demonstrator")
+    assert row["status"] == "complete" and row["attempts"] == 3
+    for key in ("success_rate", "approach_rate", "mean_cycle_time_s", "failure_reasons", "successes"):
+        assert row[key] == expected[key]
+    rows = list(csv.DictReader((out / "table1.csv").open()))
+    assert [r["method"] for r in rows] == ["demonstrator", "missing", "crashy"]
+    assert float(rows[0]["success_rate"]) == pytest.approx(expected["success_rate"])
+    md = (out / "table1.md").read_text()
+    assert f"| demonstrator | {ev.fmt_pct(expected['success_rate'])} | {ev.fmt_pct(expected['approach_rate'])} | " \
+           f"{ev.fmt_s(expected['mean_cycle_time_s'])} | 3 |" in md
+
+    table2 = json.loads((out / "table2.json").read_text())
+    bins = [r for r in table2["rows"] if r["method"] == "demonstrator"]
+    assert [b["attempts"] for b in bins] == [b["attempts"] for b in expected["by_occlusion"]]
+    assert [b["success_rate"] for b in bins] == [b["success_rate"] for b in expected["by_occlusion"]]
+    assert len(list(csv.DictReader((out / "table2.csv").open()))) == 3 * 4
+    assert "φ ∈ [0.75, 1.00]" in (out / "table2.md").read_text()
+    for name in ("table1.png", "table2.png"):
+        image = cv2.imread(str(out / name))
+        assert image is not None and image.shape[2] == 3
+    episodes = _attempts(out / "demonstrator" / "episodes.jsonl")
+    assert sum(e["attempts"] for e in episodes) == 3 and episodes[0]["layout"] == "sparse"
+    assert json.loads((out / "eval.json").read_text())["status"]["demonstrator"]["attempts"] == 3
+
+
+def test_missing_checkpoint_is_a_failed_row(evaluated):
+    report, out = evaluated
+    m = report.methods["missing"]
+    assert m.failed and "\n" not in m.error and "no-such-checkpoint" in m.error
+    assert m.attempts == []
+    md = (out / "table1.md").read_text()
+    line = next(l for l in md.splitlines() if l.startswith("| missing |"))
+    assert "failed: " in line
+    row = next(r for r in json.loads((out / "table1.json").read_text())["methods"] if r["method"] == "missing")
+    assert row["status"] == "failed" and row["error"] == m.error
+
+
+def test_crash_inside_the_tree_is_a_failed_row(evaluated):
+    report, out = evaluated
+    m = report.methods["crashy"]
+    assert m.failed and "\n" not in m.error and "boom in predict" in m.error
+    assert "failed: " in next(l for l in (out / "table1.md").read_text().splitlines() if l.startswith("| crashy |"))
+    assert len(report.methods["demonstrator"].attempts) == 3  # the others still ran
+    assert not report.complete
+
+
+def _attempt(success: bool, phi: float, cycle: float | None = None, reason: str | None = "closed_early") -> dict:
+    return {"success": success, "approach": True, "phi": phi, "cycle_time_s": cycle if success else None,
+            "failure_reason": None if success else reason}
+
+
+def test_markdown_dash_for_undefined_cycle_time(tmp_path):
+    methods = {"act-rgb": ev.MethodResult("act-rgb", "ckpt", attempts=[_attempt(False, 0.1), _attempt(False, 0.6)]),
+               "hp-act": ev.MethodResult("hp-act", "ckpt2", attempts=[_attempt(True, 0.1, 11.64), _attempt(False, 0.8)])}
+    md = ev.table1_markdown(methods, cases=2)
+    assert "| act-rgb | 0 | 100 | — | 2 | closed_early ×2 |" in md
+    assert "| hp-act | 50 | 100 | 11.6 | 2 | closed_early ×1 |" in md
+    t2 = ev.table2_markdown(methods)
+    assert "| φ ∈ [0.00, 0.25) | 100 | 100 | 11.6 | 1 |" in t2
+    assert "| φ ∈ [0.25, 0.50) | — | — | — | 0 |" in t2
+    files = ev.write_tables(methods, tmp_path, cases=2)
+    assert all(p.exists() for p in files.values())
+    assert json.loads(files["table1_json"].read_text())["methods"][0]["mean_cycle_time_s"] is None
+
+
+def test_formatting_and_parsing():
+    assert ev.fmt_pct(0.88) == "88" and ev.fmt_pct(0.885) == "88.5" and ev.fmt_pct(None) == "—"
+    assert ev.fmt_s(21.54) == "21.5" and ev.fmt_s(None) == "—"
+    assert ev.parse_methods("hp-act=runs/train-hp-act, act-rgb=runs/a,demonstrator") == {
+        "hp-act": "runs/train-hp-act", "act-rgb": "runs/a", "demonstrator": None}
+    with pytest.raises(ValueError):
+        ev.parse_methods("a=x,a=y")
+    with pytest.raises(ValueError):
+        ev.parse_methods("a=")
+
+
+def test_plan_is_reproducible_and_rounds_differ():
+    plan = ev.episode_plan(7, max_rounds=3)
+    assert [p["layout"] for p in plan[:4]] == list(ev.EVAL_LAYOUTS) and len(plan) == 12
+    assert plan == ev.episode_plan(7, max_rounds=3)
+    seeds = {p["round"]: p["noise_seed"] for p in plan}
+    assert seeds[0] == 7 and len(set(seeds.values())) == 3
