@@ -36,8 +36,8 @@ class TraceRecorder:
         q = np.asarray(d.arm.joint_positions(), float)
         self.rows["t"].append(float(d.clock.now()))
         self.rows["q"].append(q)
-        self.rows["q_cmd"].append(np.asarray(getattr(d.motion, "last_command", None) if getattr(
-            d.motion, "last_command", None) is not None else q, float))
+        commanded = getattr(d.motion, "last_command", None)  # the executor's last setpoint, if it keeps one
+        self.rows["q_cmd"].append(q if commanded is None else np.asarray(commanded, float))
         self.rows["qd"].append(np.asarray(d.arm.joint_velocities(), float))
         self.rows["ee_pose"].append(np.asarray(d.motion.ee_pose(), float))
         self.rows["gripper"].append(float(d.gripper.opening()))
