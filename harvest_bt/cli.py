@@ -305,7 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("train-policy", help="train a policy through LeRobot on collected demonstrations")
     p.add_argument("--dataset", required=True, help="the LeRobotDataset directory (harvest-bt collect)")
-    p.add_argument("--method", default="hp-act", choices=("hp-act", "act-rgb", "act-mask"))
+    p.add_argument("--method", default="hp-act", choices=("hp-act", "act-rgb", "act-mask", "diffusion", "smolvla"))
     p.add_argument("--steps", type=int, default=10_000)
     p.add_argument("--batch-size", type=int, default=8)
     p.add_argument("--save-every", type=int, default=1_000, help="checkpoint period (steps)")

@@ -35,7 +35,27 @@ LeRobot pitfalls handled here (DESIGN §10):
   when the target is never lost) has a std of ~0 (exactly 0, or ~3e-4·|x| from LeRobot's float32
   sqrt(E[x²] − E[x]²)), and LeRobot normalises as (x − mean)/(std + 1e-8): a v = 0 at run time would
   become −1e8. :func:`safe_stats` sets the std of components whose min equals their max to 1 (centred,
-  not scaled) before the processors are made, so the saved processors carry it.
+  not scaled) before the processors are made, so the saved processors carry it. For MIN_MAX features
+  (the diffusion baseline's state and action) it widens such a component's [min, max] to
+  [c − 1, c + 1], which maps c to 0 with unit scale instead of dividing by 1e-8.
+
+Baselines (DESIGN §8), through the same :func:`train` loop, checkpoints and resume:
+
+- ``"diffusion"``: LeRobot's ``DiffusionConfig`` on the same RGB + ``observation.state`` (no e_t),
+  :data:`DIFFUSION_DEFAULTS`. ``n_obs_steps`` is 1 (the tree queries the policy once per executed
+  chunk, so there is no recent observation history to give it), ``horizon`` 64 (a multiple of
+  2^len(down_dims) = 8, as its U-Net needs) and ``n_action_steps`` 56: the policy returns the 56
+  actions from the current step on (LeRobot allows at most horizon − n_obs_steps + 1 = 64), ≥ the
+  k = 50 the tree executes. ResNet-18 from scratch with GroupNorm (``use_group_norm``: no pretrained
+  BatchNorm statistics to keep), no crop (the dataset frames are already the policy input),
+  a small U-Net (down_dims 64/128/256), DDIM with 100 training and 10 inference steps; the state and
+  action are MIN_MAX-normalised (its ``clip_sample`` assumes actions in [−1, 1]), images MEAN_STD.
+  LeRobot's Adam + cosine-with-warmup presets; its ``forward`` returns ``(loss, None)`` (no l1/kld:
+  logged as null). Needs the ``diffusers`` package (``lerobot[diffusion]``).
+- ``"smolvla"``: LeRobot's ``SmolVLAConfig``. It needs the pretrained VLM
+  (:data:`SMOLVLA_VLM`) in the local Hugging Face cache; :func:`make_config` looks for it there
+  (on disk only: nothing is downloaded) and otherwise raises a one-line FileNotFoundError
+  naming the model and the cache directory.
 
 Model size (chosen for CPU training here, 2 shared cores): ResNet-18 from scratch, ``dim_model`` 256,
 8 heads, 2 encoder layers, 1 decoder layer, feed-forward 1024, VAE with 2 encoder layers and latent
@@ -71,7 +91,11 @@ log = logging.getLogger(__name__)
 #: The fruit-mask image of the act-mask baseline (added by the dataset side; not in features.py yet).
 MASK_KEY = "observation.images.masks"
 
+#: The ACT methods (HarvestPoint-ACT and its two ACT baselines).
 METHODS = ("hp-act", "act-rgb", "act-mask")
+#: The other LeRobot policies compared against (DESIGN §8).
+BASELINES = ("diffusion", "smolvla")
+ALL_METHODS = METHODS + BASELINES
 
 #: Recommended policy input resolution (H, W) for CPU training: the 480×640 wrist frame ÷ 5. The
 #: config takes the resolution the dataset was recorded at (features.DEFAULT_IMAGE_SHAPE there).
@@ -93,6 +117,33 @@ MODEL_DEFAULTS: dict[str, Any] = {
     "dropout": 0.1,
 }
 
+#: The small Diffusion Policy chosen for CPU training (see the module doc; overridable per field).
+DIFFUSION_DEFAULTS: dict[str, Any] = {
+    "n_obs_steps": 1,
+    "horizon": 64,
+    "n_action_steps": 56,
+    "vision_backbone": "resnet18",
+    "pretrained_backbone_weights": None,
+    "use_group_norm": True,
+    "crop_shape": None,
+    "spatial_softmax_num_keypoints": 32,
+    "down_dims": (64, 128, 256),
+    "kernel_size": 5,
+    "n_groups": 8,
+    "diffusion_step_embed_dim": 64,
+    "noise_scheduler_type": "DDIM",
+    "num_train_timesteps": 100,
+    "num_inference_steps": 10,
+    "prediction_type": "epsilon",
+}
+
+#: Diffusion's own normalisation (MIN_MAX state/action: its sampler clips to [−1, 1]).
+DIFFUSION_NORMALIZATION_NAMES = {"VISUAL": "MEAN_STD", "STATE": "MIN_MAX", "ENV": "MIN_MAX",
+                                 "ACTION": "MIN_MAX"}
+
+#: The VLM SmolVLA is built on (``SmolVLAConfig.vlm_model_name``); it must be in the local HF cache.
+SMOLVLA_VLM = "HuggingFaceTB/SmolVLM2-500M-Video-Instruct"
+
 #: Every feature type normalised explicitly; ACT's default mapping lacks "ENV" (DESIGN §10).
 NORMALIZATION_MAPPING_NAMES = {"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV": "MEAN_STD",
                                "ACTION": "MEAN_STD"}
@@ -101,10 +152,10 @@ NORMALIZATION_MAPPING_NAMES = {"VISUAL": "MEAN_STD", "STATE": "MEAN_STD", "ENV":
 TAG = "harvest-bt"
 
 
-def _normalization_mapping() -> dict:
+def _normalization_mapping(names: dict | None = None) -> dict:
     from lerobot.configs.types import NormalizationMode
 
-    return {k: NormalizationMode(v) for k, v in NORMALIZATION_MAPPING_NAMES.items()}
+    return {k: NormalizationMode(v) for k, v in (names or NORMALIZATION_MAPPING_NAMES).items()}
 
 
 def _hw(image_shape) -> tuple[int, int]:
@@ -138,13 +189,18 @@ def method_inputs(method: str) -> tuple[str, ...]:
         return (IMAGE_KEY, STATE_KEY)
     if method == "act-mask":
         return (IMAGE_KEY, MASK_KEY, STATE_KEY)
-    raise ValueError(f"unknown ACT method {method!r}: expected one of {', '.join(METHODS)}")
+    if method in BASELINES:
+        return (IMAGE_KEY, STATE_KEY)
+    raise ValueError(f"unknown ACT method {method!r}: expected one of {', '.join(ALL_METHODS)}")
 
 
-def make_config(method: str, dataset_meta, image_shape=None, chunk_size: int = 100,
-                n_action_steps: int = 50, *, device: str = "cpu", lr: float = 1e-4,
+def make_config(method: str, dataset_meta, image_shape=None, chunk_size: int | None = None,
+                n_action_steps: int | None = None, *, device: str = "cpu", lr: float | None = None,
                 lr_backbone: float | None = None, **overrides):
-    """The ``ACTConfig`` for one of the project's methods on a dataset.
+    """The LeRobot policy config for one of the project's methods on a dataset: an ``ACTConfig``
+    for the ACT methods (chunk_size 100, n_action_steps 50 and lr 1e-4 unless given), a
+    ``DiffusionConfig`` for ``"diffusion"`` (:func:`make_diffusion_config`; ``chunk_size`` is its
+    horizon) and a ``SmolVLAConfig`` for ``"smolvla"`` (:func:`make_smolvla_config`).
 
     - ``"hp-act"``: RGB + ``observation.state`` (x_t) + ``observation.environment_state`` (e_t, its own
       encoder token): HarvestPoint-ACT.
@@ -161,8 +217,47 @@ def make_config(method: str, dataset_meta, image_shape=None, chunk_size: int = 1
     trained from scratch here, so it gets the same rate unless ``lr_backbone`` says otherwise);
     ``overrides`` replace any ``ACTConfig`` field (e.g. ``dim_model=64`` for tests).
     """
-    from lerobot.configs.types import FeatureType, PolicyFeature
     from lerobot.policies.act.configuration_act import ACTConfig
+
+    if method == "diffusion":
+        return make_diffusion_config(dataset_meta, image_shape, horizon=chunk_size,
+                                     n_action_steps=n_action_steps, device=device, lr=lr, **overrides)
+    if method == "smolvla":
+        return make_smolvla_config(dataset_meta, image_shape, chunk_size=chunk_size,
+                                   n_action_steps=n_action_steps, device=device, lr=lr, **overrides)
+    chunk_size = 100 if chunk_size is None else chunk_size
+    n_action_steps = 50 if n_action_steps is None else n_action_steps
+    lr = 1e-4 if lr is None else lr
+    inputs = _method_input_features(method, dataset_meta, image_shape)
+
+    params = dict(MODEL_DEFAULTS)
+    params.update(
+        device=device,
+        push_to_hub=False,
+        chunk_size=chunk_size,
+        n_action_steps=n_action_steps,
+        input_features=inputs,
+        output_features=_action_output(),
+        normalization_mapping=_normalization_mapping(),
+        optimizer_lr=lr,
+        optimizer_lr_backbone=lr if lr_backbone is None else lr_backbone,
+        tags=[TAG, method],
+    )
+    params.update(overrides)
+    if params.get("pretrained_backbone_weights") is not None:
+        raise ValueError("pretrained_backbone_weights must be None: nothing may be downloaded here")
+    return ACTConfig(**params)
+
+
+def _action_output() -> dict:
+    from lerobot.configs.types import FeatureType, PolicyFeature
+
+    return {ACTION_KEY: PolicyFeature(type=FeatureType.ACTION, shape=(7,))}
+
+
+def _method_input_features(method: str, dataset_meta, image_shape) -> dict:
+    """The checked LeRobot input features a method takes from a dataset."""
+    from lerobot.configs.types import FeatureType
     from lerobot.utils.feature_utils import dataset_to_policy_features
 
     keys = method_inputs(method)
@@ -191,43 +286,132 @@ def make_config(method: str, dataset_meta, image_shape=None, chunk_size: int = 1
     for k in keys:
         if inputs[k].type is FeatureType.VISUAL and inputs[k].shape != img:
             raise ValueError(f"{k} is {inputs[k].shape}, LeRobot ACT needs every image as {img}")
+    return inputs
 
-    params = dict(MODEL_DEFAULTS)
+
+def make_diffusion_config(dataset_meta, image_shape=None, horizon: int | None = None,
+                          n_action_steps: int | None = None, *, device: str = "cpu",
+                          lr: float | None = None, **overrides):
+    """LeRobot's ``DiffusionConfig`` for the Diffusion Policy baseline: RGB + x_t (no e_t),
+    :data:`DIFFUSION_DEFAULTS` (horizon 64, n_action_steps 56, n_obs_steps 1; see the module doc),
+    ``lr`` the Adam rate (its preset 1e-4 when None), ``overrides`` any ``DiffusionConfig`` field."""
+    import importlib.util
+
+    from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
+
+    if importlib.util.find_spec("diffusers") is None:
+        raise ImportError("the diffusion baseline needs the 'diffusers' package "
+                          "(pip install 'lerobot[diffusion]'); it is not installed")
+    inputs = _method_input_features("diffusion", dataset_meta, image_shape)
+    params = dict(DIFFUSION_DEFAULTS)
+    if horizon is not None:
+        params["horizon"] = horizon
+    if n_action_steps is not None:
+        params["n_action_steps"] = n_action_steps
+    params.update(overrides)
+    h, a, o = params["horizon"], params["n_action_steps"], params["n_obs_steps"]
+    if a > h - o + 1:
+        raise ValueError(f"diffusion n_action_steps {a} > horizon − n_obs_steps + 1 = {h - o + 1}")
+    params.setdefault("drop_n_last_frames", h - a - o + 1)
     params.update(
         device=device,
         push_to_hub=False,
-        chunk_size=chunk_size,
-        n_action_steps=n_action_steps,
         input_features=inputs,
-        output_features={ACTION_KEY: PolicyFeature(type=FeatureType.ACTION, shape=(7,))},
-        normalization_mapping=_normalization_mapping(),
-        optimizer_lr=lr,
-        optimizer_lr_backbone=lr if lr_backbone is None else lr_backbone,
-        tags=[TAG, method],
+        output_features=_action_output(),
+        normalization_mapping=_normalization_mapping(DIFFUSION_NORMALIZATION_NAMES),
+        tags=[TAG, "diffusion"],
     )
-    params.update(overrides)
+    if lr is not None:
+        params["optimizer_lr"] = lr
     if params.get("pretrained_backbone_weights") is not None:
         raise ValueError("pretrained_backbone_weights must be None: nothing may be downloaded here")
-    return ACTConfig(**params)
+    return DiffusionConfig(**params)
+
+
+def hf_cache_dir() -> Path:
+    """The local Hugging Face hub cache (HF_HUB_CACHE / HF_HOME honoured; ~/.cache/huggingface/hub)."""
+    import os
+
+    if os.environ.get("HF_HUB_CACHE"):
+        return Path(os.environ["HF_HUB_CACHE"]).expanduser()
+    home = os.environ.get("HF_HOME") or str(Path(os.environ.get("XDG_CACHE_HOME", str(Path.home() / ".cache")))
+                                            / "huggingface")
+    return Path(home).expanduser() / "hub"
+
+
+def find_local_model(repo_id: str, cache_dir: str | Path | None = None) -> Path | None:
+    """The snapshot directory of ``repo_id`` in the local HF cache when it holds a config.json and
+    safetensors weights, else None. Looks on disk only (never contacts a hub)."""
+    cache = Path(cache_dir) if cache_dir is not None else hf_cache_dir()
+    snapshots = cache / f"models--{repo_id.replace('/', '--')}" / "snapshots"
+    if not snapshots.is_dir():
+        return None
+    order = sorted(snapshots.iterdir(), key=lambda d: d.stat().st_mtime, reverse=True)
+    ref = snapshots.parent / "refs" / "main"
+    if ref.is_file() and (snapshots / ref.read_text().strip()).is_dir():
+        order.insert(0, snapshots / ref.read_text().strip())
+    for snap in order:
+        if (snap / "config.json").is_file() and any(snap.glob("*.safetensors")):
+            return snap
+    return None
+
+
+def make_smolvla_config(dataset_meta, image_shape=None, chunk_size: int | None = None,
+                        n_action_steps: int | None = None, *, device: str = "cpu",
+                        lr: float | None = None, cache_dir: str | Path | None = None, **overrides):
+    """LeRobot's ``SmolVLAConfig`` on RGB + x_t (chunk 50, executes 50), when its pretrained VLM
+    (``vlm_model_name``, :data:`SMOLVLA_VLM` by default) is in the local HF cache; otherwise a
+    one-line FileNotFoundError naming the model and where it was looked for. Never downloads:
+    ``HF_HUB_OFFLINE=1`` is set for the process once the model is found."""
+    import importlib.util
+    import os
+
+    vlm = overrides.get("vlm_model_name", SMOLVLA_VLM)
+    cache = Path(cache_dir) if cache_dir is not None else hf_cache_dir()
+    if find_local_model(vlm, cache) is None:
+        raise FileNotFoundError(f"SmolVLA needs the pretrained VLM {vlm!r} in the local Hugging Face cache "
+                                f"({cache}); not found — copy it there to train smolvla")
+    if importlib.util.find_spec("transformers") is None:
+        raise ImportError("the smolvla baseline needs the 'transformers' package "
+                          "(pip install 'lerobot[smolvla]'); it is not installed")
+    os.environ["HF_HUB_OFFLINE"] = "1"
+    if cache_dir is not None:
+        os.environ["HF_HUB_CACHE"] = str(cache)
+    from lerobot.policies.smolvla.configuration_smolvla import SmolVLAConfig
+
+    inputs = _method_input_features("smolvla", dataset_meta, image_shape)
+    params = {"chunk_size": 50 if chunk_size is None else chunk_size,
+              "n_action_steps": 50 if n_action_steps is None else n_action_steps,
+              "vlm_model_name": vlm, "load_vlm_weights": True}
+    params.update(overrides)
+    params.update(device=device, push_to_hub=False, input_features=inputs,
+                  output_features=_action_output(), tags=[TAG, "smolvla"])
+    if lr is not None:
+        params["optimizer_lr"] = lr
+    return SmolVLAConfig(**params)
 
 
 def method_of(config) -> str:
     """The method a config was made for (its tag; inferred from the inputs for foreign checkpoints)."""
     for tag in config.tags or []:
-        if tag in METHODS:
+        if tag in ALL_METHODS:
             return tag
+    if getattr(config, "type", "act") in BASELINES:
+        return config.type
     if MASK_KEY in (config.input_features or {}):
         return "act-mask"
     return "hp-act" if config.env_state_feature is not None else "act-rgb"
 
 
-def safe_stats(stats: dict, keys, min_std: float = 1e-6) -> dict:
+def safe_stats(stats: dict, keys, min_std: float = 1e-6, min_max_keys=()) -> dict:
     """A copy of the dataset stats where a feature component that is constant in the data has std 1,
     so the normaliser centres it instead of dividing run-time deviations by ~0 (see the module doc).
 
     Constant means max − min ≤ ``min_std`` · max(1, |mean|) (from the exact min/max stats). LeRobot's
     std of a constant is not 0 in general: it is computed as sqrt(E[x²] − E[x]²) in float32, so a
     constant 0.9 comes out as 3.5e-4 and a run-time 0.5 would normalise to −1000.
+    For ``min_max_keys`` (MIN_MAX-normalised features) the [min, max] of a constant component c is
+    widened to [c − 1, c + 1] as well (c ↦ 0, unit scale).
     """
     out = {}
     for key, st in stats.items():
@@ -244,6 +428,9 @@ def safe_stats(stats: dict, keys, min_std: float = 1e-6) -> dict:
                 log.info("%s: %d component(s) constant in the data, normalised by 1 there",
                          key, int(np.sum(constant)))
             st["std"] = np.where(constant, 1.0, std)
+            if key in min_max_keys and "min" in st and "max" in st and np.any(constant):
+                st["min"] = np.where(constant, np.asarray(st["min"], np.float64) - 1.0, st["min"])
+                st["max"] = np.where(constant, np.asarray(st["max"], np.float64) + 1.0, st["max"])
         out[key] = st
     return out
 
@@ -363,6 +550,13 @@ def open_dataset(repo_id: str, root: str | Path, config, fast_chunks: bool = Tru
 
     meta = LeRobotDatasetMetadata(repo_id, root=root)
     delta_timestamps = resolve_delta_timestamps(config, meta)
+    if delta_timestamps and config.observation_delta_indices == [0]:
+        # Diffusion with n_obs_steps 1 asks for every observation.* at offset [0] only: the current
+        # frame, which its forward takes without the time axis for images. Keep the offsets of the
+        # non-image inputs it uses (its state must be (B, 1, D)) and of the action.
+        delta_timestamps = {k: v for k, v in delta_timestamps.items()
+                            if k == ACTION_KEY or (k in (config.input_features or {})
+                                                   and k not in meta.camera_keys)}
     if not fast_chunks or not delta_timestamps:
         return LeRobotDataset(repo_id, root=root, delta_timestamps=delta_timestamps, return_uint8=True)
     base = LeRobotDataset(repo_id, root=root, return_uint8=True)
@@ -458,8 +652,8 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
         config.pretrained_path = resume_dir / PRETRAINED_MODEL_DIR
         method = method_of(config)
     else:
-        config = make_config(method, meta, chunk_size=config_overrides.pop("chunk_size", 100),
-                             n_action_steps=config_overrides.pop("n_action_steps", 50), device="cpu",
+        config = make_config(method, meta, chunk_size=config_overrides.pop("chunk_size", None),
+                             n_action_steps=config_overrides.pop("n_action_steps", None), device="cpu",
                              lr=lr, **config_overrides)
     cfg = _train_pipeline_config(config, dataset_root, repo_id, out_dir, steps, batch_size, seed,
                                  save_every, log_every, num_workers)
@@ -471,8 +665,12 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
             config, pretrained_path=str(resume_dir / PRETRAINED_MODEL_DIR),
             preprocessor_overrides={"device_processor": {"device": "cpu"}})
     else:
-        norm_keys = set(config.input_features) | set(config.output_features)
-        stats = safe_stats(dataset.meta.stats, norm_keys, min_std=min_std)
+        from lerobot.configs.types import NormalizationMode
+
+        features = {**config.input_features, **config.output_features}
+        min_max = {k for k, f in features.items()
+                   if config.normalization_mapping.get(f.type.value) is NormalizationMode.MIN_MAX}
+        stats = safe_stats(dataset.meta.stats, set(features), min_std=min_std, min_max_keys=min_max)
         preprocessor, postprocessor = make_pre_post_processors(config, dataset_stats=stats)
 
     optimizer, lr_scheduler = _make_optimizer(cfg, policy)
@@ -485,6 +683,7 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     sampler = EpisodeAwareSampler(
         dataset.meta.episodes["dataset_from_index"], dataset.meta.episodes["dataset_to_index"],
         episode_indices_to_use=dataset.episodes, shuffle=True, seed=seed,
+        drop_n_last_frames=int(getattr(config, "drop_n_last_frames", 0) or 0),
         absolute_to_relative_idx=dataset.absolute_to_relative_idx)
     if step > 0:
         sampler.load_state_dict(compute_sampler_state(step, len(sampler), batch_size, 1))
@@ -513,6 +712,7 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
                     batch[key] = batch[key].to(torch.float32) / 255.0
             batch = preprocessor(batch)
             loss, out = policy.forward(batch)
+            out = out or {}  # diffusion returns (loss, None)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(policy.parameters(), grad_clip if grad_clip > 0 else float("inf"))
             optimizer.step()
@@ -528,7 +728,8 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
             bar.set_postfix(loss=f"{l:.3f}", l1=f"{l1:.3f}", kld=f"{kld:.3f}", refresh=False)
             if (log_every > 0 and step % log_every == 0) or step == steps:
                 a = np.mean(np.asarray(window), axis=0)
-                rec = {"step": step, "loss": float(a[0]), "l1": float(a[1]), "kld": float(a[2]),
+                rec = {"step": step, "loss": float(a[0]), "l1": _finite_or_none(a[1]),
+                       "kld": _finite_or_none(a[2]),
                        "elapsed_s": round(time.perf_counter() - t0, 3)}
                 history.append(rec)
                 with log_path.open("a") as f:
@@ -556,6 +757,11 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
         final_loss=history[-1]["loss"] if history else None, history=history, checkpoints=saved)
 
 
+def _finite_or_none(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
 def _make_optimizer(cfg, policy):
     """LeRobot's optimiser and scheduler for the config's preset (``make_optimizer_and_scheduler``),
     except that ACT's AdamW preset is built with torch's fused CPU kernel: the same update with the
@@ -565,10 +771,13 @@ def _make_optimizer(cfg, policy):
     from lerobot.optim import AdamWConfig
     from lerobot.optim.factory import make_optimizer_and_scheduler
 
+    from lerobot.optim import AdamConfig
+
     opt_cfg = cfg.optimizer
-    if type(opt_cfg) is AdamWConfig and cfg.use_policy_training_preset:
-        optimizer = torch.optim.AdamW(policy.get_optim_params(), lr=opt_cfg.lr, betas=tuple(opt_cfg.betas),
-                                      eps=opt_cfg.eps, weight_decay=opt_cfg.weight_decay, fused=True)
+    fused = {AdamWConfig: torch.optim.AdamW, AdamConfig: torch.optim.Adam}.get(type(opt_cfg))
+    if fused is not None and cfg.use_policy_training_preset:  # diffusion's preset is Adam
+        optimizer = fused(policy.get_optim_params(), lr=opt_cfg.lr, betas=tuple(opt_cfg.betas),
+                          eps=opt_cfg.eps, weight_decay=opt_cfg.weight_decay, fused=True)
         scheduler = cfg.scheduler.build(optimizer, cfg.steps) if cfg.scheduler is not None else None
         return optimizer, scheduler
     return make_optimizer_and_scheduler(cfg, policy)
@@ -617,7 +826,8 @@ def export_compact(checkpoint_dir: str | Path, out_dir: str | Path, dtype: str =
 
 
 __all__ = [
-    "ACTION_KEY", "DEFAULT_IMAGE_SHAPE", "ENV_KEY", "IMAGE_KEY", "MASK_KEY", "METHODS", "MODEL_DEFAULTS",
+    "ACTION_KEY", "ALL_METHODS", "BASELINES", "DEFAULT_IMAGE_SHAPE", "DIFFUSION_DEFAULTS", "SMOLVLA_VLM",
+    "find_local_model", "hf_cache_dir", "make_diffusion_config", "make_smolvla_config", "ENV_KEY", "IMAGE_KEY", "MASK_KEY", "METHODS", "MODEL_DEFAULTS",
     "NORMALIZATION_MAPPING_NAMES", "STATE_KEY", "ChunkedFrames", "TrainReport", "downscale", "export_compact",
     "last_checkpoint", "make_config", "method_inputs", "method_of", "open_dataset", "resolve_pretrained_dir",
     "safe_stats", "train",

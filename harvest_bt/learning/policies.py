@@ -11,6 +11,13 @@ float64 actions in the project's convention (DESIGN §3).
 
 Measured on this machine's CPU (2 shared cores), 96×128 input, the default model of
 :mod:`harvest_bt.learning.act`: ~20–30 ms per chunk, downscaling and processors included.
+
+The Diffusion Policy baseline (``config.type == "diffusion"``) loads the same way through its own
+policy class (``DiffusionPolicy``); its ``predict_action_chunk`` returns ``n_action_steps`` actions
+from the current step on (56 for :data:`~harvest_bt.learning.act.DIFFUSION_DEFAULTS`: horizon 64,
+one observation step), so ``chunk_size`` is 56 ≥ the k = 50 the tree executes. Its sampling starts
+from Gaussian noise: the driver draws it from its own generator, seeded with ``seed`` at load and at
+every ``reset()``, so a run (and each attempt) is reproducible.
 """
 
 from __future__ import annotations
@@ -21,19 +28,24 @@ import numpy as np
 
 from .act import ENV_KEY, IMAGE_KEY, MASK_KEY, STATE_KEY, downscale, method_of, resolve_pretrained_dir
 
+#: Policy types (``config.type``) this driver can run, with their LeRobot names in ``name``.
+SUPPORTED_TYPES = {"act": "ACT", "diffusion": "Diffusion Policy"}
+
 PREPROCESSOR_FILE = "policy_preprocessor.json"
 POSTPROCESSOR_FILE = "policy_postprocessor.json"
 
 
 class LeRobotPolicy:
-    """A LeRobot ACT checkpoint as a harvest-bt ``Policy``: (RGB, x_t, e_t) → H×7 chunk.
+    """A LeRobot ACT or Diffusion Policy checkpoint as a harvest-bt ``Policy``: (RGB, x_t, e_t) → H×7
+    chunk (H = ``chunk_size``: ACT its chunk, diffusion its n_action_steps; "diffusion" ignores e_t).
 
     ``image_shape`` is the policy input (H, W) read from the checkpoint's config; ``method`` is
     "hp-act" (e_t fed as ``observation.environment_state``), "act-rgb" (e_t ignored) or "act-mask"
     (needs ``masks=`` on ``predict``).
     """
 
-    def __init__(self, policy, preprocessor, postprocessor, checkpoint: Path, device: str = "cpu") -> None:
+    def __init__(self, policy, preprocessor, postprocessor, checkpoint: Path, device: str = "cpu",
+                 seed: int = 0) -> None:
         import torch
 
         self._torch = torch
@@ -44,22 +56,26 @@ class LeRobotPolicy:
         self.method = method_of(config)
         image = config.input_features[IMAGE_KEY].shape  # (3, H, W)
         self.image_shape = (int(image[1]), int(image[2]))
-        self.chunk_size = int(config.chunk_size)
+        self.policy_type = getattr(config, "type", "act")
+        # the number of actions predict returns: ACT its chunk_size, diffusion its n_action_steps
+        self.chunk_size = int(config.n_action_steps if self.policy_type == "diffusion" else config.chunk_size)
+        self.seed = int(seed)
+        self._generator = torch.Generator(device="cpu").manual_seed(self.seed)
         self.uses_env_state = ENV_KEY in config.input_features
         self.uses_masks = MASK_KEY in config.input_features
         unknown = set(config.input_features) - {IMAGE_KEY, MASK_KEY, STATE_KEY, ENV_KEY}
         if unknown:
             raise ValueError(f"checkpoint {checkpoint} has inputs this driver cannot form: {sorted(unknown)}")
-        self.name = f"{self.method} (ACT, {self.checkpoint})"
+        self.name = f"{self.method} ({SUPPORTED_TYPES.get(self.policy_type, self.policy_type)}, {self.checkpoint})"
 
     @classmethod
-    def from_checkpoint(cls, path: str | Path, device: str = "cpu") -> "LeRobotPolicy":
+    def from_checkpoint(cls, path: str | Path, device: str = "cpu", seed: int = 0) -> "LeRobotPolicy":
         """Load a checkpoint: a ``pretrained_model`` directory, a step directory holding one, or a
         training output directory (its ``checkpoints/last``). One-line FileNotFoundError when the
         directory, its weights or its processor files are missing."""
         from lerobot.configs.policies import PreTrainedConfig
         from lerobot.policies import make_pre_post_processors
-        from lerobot.policies.act.modeling_act import ACTPolicy
+        from lerobot.policies.factory import get_policy_class
 
         pretrained = resolve_pretrained_dir(path)
         for name in (PREPROCESSOR_FILE, POSTPROCESSOR_FILE):
@@ -67,21 +83,24 @@ class LeRobotPolicy:
                 raise FileNotFoundError(f"{pretrained} has no {name}: a policy checkpoint must carry the "
                                         "processors it was trained with (normalisation statistics)")
         config = PreTrainedConfig.from_pretrained(pretrained)
-        if config.type != "act":
-            raise ValueError(f"{pretrained} holds a {config.type!r} policy, not ACT")
+        if config.type not in SUPPORTED_TYPES:
+            raise ValueError(f"{pretrained} holds a {config.type!r} policy; this driver runs "
+                             f"{', '.join(repr(t) for t in SUPPORTED_TYPES)} checkpoints")
         if IMAGE_KEY not in (config.input_features or {}):
             raise ValueError(f"{pretrained}: the policy has no {IMAGE_KEY} input")
         config.device = device
-        policy = ACTPolicy.from_pretrained(pretrained, config=config)
+        policy = get_policy_class(config.type).from_pretrained(pretrained, config=config)
         policy.to(device)
         policy.eval()
         preprocessor, postprocessor = make_pre_post_processors(
             config, pretrained_path=str(pretrained),
             preprocessor_overrides={"device_processor": {"device": device}})
-        return cls(policy, preprocessor, postprocessor, pretrained, device=device)
+        return cls(policy, preprocessor, postprocessor, pretrained, device=device, seed=seed)
 
     def reset(self) -> None:
-        """Forget any state between attempts (ACT's action queue; stateful processor steps)."""
+        """Forget any state between attempts (the policy's queues; stateful processor steps; the
+        diffusion noise generator is re-seeded)."""
+        self._generator.manual_seed(self.seed)
         self.policy.reset()
         self.preprocessor.reset()
         self.postprocessor.reset()
@@ -122,9 +141,29 @@ class LeRobotPolicy:
         batch = self.observation(rgb, x_t, e_t, masks)
         with torch.inference_mode():
             batch = self.preprocessor(batch)
-            actions = self.policy.predict_action_chunk(batch)  # (1, H, 7), normalised
+            if self.policy_type == "diffusion":
+                actions = self._diffusion_chunk(batch)
+            else:
+                actions = self.policy.predict_action_chunk(batch)  # (1, H, 7), normalised
             actions = self.postprocessor(actions)
         return np.asarray(actions[0].detach().cpu().numpy(), dtype=np.float64)
+
+
+    def _diffusion_chunk(self, batch: dict):
+        """Diffusion's chunk (1, n_action_steps, 7), normalised: its state input is (B, n_obs_steps, D)
+        (images get their time axis inside LeRobot), the initial noise comes from the driver's
+        generator."""
+        torch, cfg = self._torch, self.config
+        n_obs = int(cfg.n_obs_steps)
+        for key in (STATE_KEY, ENV_KEY):
+            if key in batch and batch[key].ndim == 2:
+                batch[key] = batch[key][:, None].expand(-1, n_obs, -1)
+        for key in cfg.image_features:
+            if n_obs > 1 and batch[key].ndim == 4:
+                batch[key] = batch[key][:, None].expand(-1, n_obs, -1, -1, -1)
+        noise = torch.randn((1, int(cfg.horizon), int(cfg.action_feature.shape[0])),
+                            generator=self._generator).to(self.device)
+        return self.policy.predict_action_chunk(batch, noise=noise)
 
 
 def _as_uint8(img: np.ndarray) -> np.ndarray:
@@ -140,4 +179,4 @@ def _image_tensor(torch, img: np.ndarray):
     return torch.from_numpy(np.ascontiguousarray(img)).permute(2, 0, 1).to(torch.float32).div_(255.0)[None]
 
 
-__all__ = ["LeRobotPolicy"]
+__all__ = ["SUPPORTED_TYPES", "LeRobotPolicy"]
