@@ -22,6 +22,9 @@ every ``reset()``, so a run (and each attempt) is reproducible.
 
 from __future__ import annotations
 
+import contextlib
+import io
+
 from pathlib import Path
 
 import numpy as np
@@ -89,7 +92,8 @@ class LeRobotPolicy:
         if IMAGE_KEY not in (config.input_features or {}):
             raise ValueError(f"{pretrained}: the policy has no {IMAGE_KEY} input")
         config.device = device
-        policy = get_policy_class(config.type).from_pretrained(pretrained, config=config)
+        with contextlib.redirect_stdout(io.StringIO()):  # LeRobot prints "Loading weights from local directory"
+            policy = get_policy_class(config.type).from_pretrained(pretrained, config=config)
         policy.to(device)
         policy.eval()
         preprocessor, postprocessor = make_pre_post_processors(
