@@ -86,10 +86,7 @@ class SimGripper:
         """The fruit between the fingers, if any."""
         if self.world.gripper_opening() < self.min_hold_opening:
             return None
-        for fruit_id in self.world.fruit_ids:
-            if self.world.fruit_state(fruit_id).touching_fingers:
-                return fruit_id
-        return None
+        return self.world.fruit_in_gripper()
 
     def is_holding(self) -> bool:
         return self.held_fruit() is not None
@@ -157,8 +154,8 @@ class SimReferee:
     on nothing), else the tree's reason (target lost, IK failure, budget exceeded…).
     """
 
-    def __init__(self, world: SimWorld, gripper: SimGripper, motion, approach_distance: float = 0.02) -> None:
-        self.world, self.gripper, self.motion, self.approach_distance = world, gripper, motion, approach_distance
+    def __init__(self, world: SimWorld, gripper: SimGripper, approach_distance: float = 0.02) -> None:
+        self.world, self.gripper, self.approach_distance = world, gripper, approach_distance
         self.target: int | None = None
         self.min_distance = np.inf
         self.knocked: set[int] = set()
@@ -188,9 +185,7 @@ class SimReferee:
         if w.gripper_target() < 0.5 and w.gripper_opening() < 0.05 and held is None:
             self.closed_empty = True
         if self.target is not None:
-            tcp = self.motion.ee_pose()[:3, 3]
-            d = np.linalg.norm(tcp - w.fruit_centre(self.target)) - w.fruit_radius(self.target)
-            self.min_distance = min(self.min_distance, float(d))
+            self.min_distance = min(self.min_distance, w.tcp_fruit_distance(self.target))
 
     def fruits_left(self) -> list[int]:
         """Fruits still hanging on the tree."""

@@ -63,10 +63,6 @@ class FruitSpec:
     stem_anchor: Vec3
     pull_force: float = 5.0
 
-    @property
-    def centre_array(self) -> np.ndarray:
-        return np.asarray(self.centre, dtype=float)
-
 
 @dataclass(frozen=True)
 class LeafSpec:

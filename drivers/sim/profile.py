@@ -94,7 +94,7 @@ def build(config: dict[str, Any], seed: int | None = None) -> Drivers:
                                    "bin": bin_configuration(kinematics, config.get("bin_position", BIN_DROP_POSITION))},
                                workspace=WORKSPACE, **config.get("motion", {}))
     policy = make_policy(dict(config.get("policy", {"type": "demonstrator"})), motion.control_rate, noise_seed + 3)
-    referee = SimReferee(world, gripper, motion)
+    referee = SimReferee(world, gripper)
     motion.step_observers.append(referee.observe)
     return Drivers(clock=SimClock(world), camera=camera, arm=arm, gripper=gripper, detector=detector,
                    policy=policy, motion=motion, referee=referee, extras={"world": world, "renderer": renderer})

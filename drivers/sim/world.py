@@ -561,10 +561,6 @@ class SimWorld:
             return 0.0
         return float(self._weld_force[self.fruit_ids.index(fruit_id)])
 
-    def release_fruit(self, fruit_id: int) -> None:
-        """Switch the fruit's magnet off now (for setups and tests); records the time."""
-        self._release(fruit_id)
-
     def place_fruit(self, fruit_id: int, centre, velocity=None) -> None:
         """Teleport a fruit (its magnet switched off first), at rest or with ``velocity``; mj_forward."""
         self._release(fruit_id)
@@ -584,9 +580,6 @@ class SimWorld:
 
     def arm_qd(self) -> np.ndarray:
         return self.data.qvel[self._arm_dadr].copy()
-
-    def arm_targets(self) -> np.ndarray:
-        return self.data.ctrl[self._arm_pos_act].copy()
 
     def set_arm_targets(self, q, qd=None, duration: float | None = None) -> None:
         """Joint-position setpoints (clipped to the URDF limits) and, optionally, the matching joint
@@ -675,9 +668,6 @@ class SimWorld:
                           detached_at=self._detached_at[fruit_id], in_bin=in_bin, on_ground=bool(on_ground),
                           touching_fingers=touching_fingers, touching_arm=touching_arm)
 
-    def fruit_states(self) -> list[FruitState]:
-        return [self.fruit_state(i) for i in self.fruit_ids]
-
     def fruit_in_gripper(self) -> int | None:
         """The fruit both finger pads touch now (the nearest to the tcp if several), else None."""
         held = [i for i in self.fruit_ids if self.fruit_state(i).touching_fingers]
@@ -727,9 +717,3 @@ class SimWorld:
 
     def fruit_body_id(self, fruit_id: int) -> int:
         return int(self._fruit_body[fruit_id])
-
-    def contacts_with(self, geom_mask: np.ndarray) -> list[tuple[int, int]]:
-        """(geom1, geom2) of the current contacts with at least one geom in ``geom_mask``."""
-        g1, g2 = self._contacts()
-        sel = geom_mask[g1] | geom_mask[g2]
-        return list(zip(g1[sel].tolist(), g2[sel].tolist()))
