@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from harvest_bt import blackboard as bbk
+from harvest_bt.learning.features import mask_image
 from harvest_bt.method.state import ee_state, harvest_point_state
 from harvest_bt.tree.registry import register_leaf
 from harvest_bt.tree.spec import HarvestBehaviour, ParamInfo
@@ -21,7 +22,7 @@ class QueryPolicy(HarvestBehaviour):
         "min_actions": ParamInfo(int, required=False, default_value=1, minimum=1,
                                  description="fewest actions an acceptable chunk may hold (set to k)"),
     }
-    READS = bbk.ports(bbk.FRAME, *TARGET_KEYS)
+    READS = bbk.ports(bbk.FRAME, bbk.DETECTIONS, *TARGET_KEYS)
     WRITES = bbk.ports(bbk.E_T, bbk.X_T, bbk.CHUNK, bbk.FAILURE_REASON)
     DRIVERS = ("policy", "motion", "gripper")
 
@@ -35,7 +36,13 @@ class QueryPolicy(HarvestBehaviour):
         e_t = harvest_point_state(est.P_hat, T[:3, 3], est.valid, est.confidence)
         self.write(bbk.X_T, x_t)
         self.write(bbk.E_T, e_t)
-        chunk = np.asarray(self.drivers.policy.predict(frame.rgb, x_t, e_t), dtype=float)
+        policy = self.drivers.policy
+        if getattr(policy, "uses_masks", False):  # the ACT + masks baseline: every detected fruit's mask
+            masks = mask_image([d.mask for d in self.read(bbk.DETECTIONS, None) or []], frame.rgb.shape[:2])
+            chunk = policy.predict(frame.rgb, x_t, e_t, masks=masks)
+        else:
+            chunk = policy.predict(frame.rgb, x_t, e_t)
+        chunk = np.asarray(chunk, dtype=float)
         if chunk.ndim != 2 or chunk.shape[1] != 7 or chunk.shape[0] < self.params["min_actions"]:
             return fail(self, f"policy returned a chunk of shape {chunk.shape}, expected (H≥{self.params['min_actions']}, 7)")
         if not np.all(np.isfinite(chunk)):

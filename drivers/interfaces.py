@@ -80,7 +80,13 @@ class Detector(Protocol):
 
 @runtime_checkable
 class Policy(Protocol):
-    """A chunking policy: (RGB, x_t (7), e_t (8)) → H×7 actions (DESIGN §3)."""
+    """A chunking policy: (RGB, x_t (7), e_t (8)) → H×7 actions (DESIGN §3).
+
+    A policy that also looks at the fruit masks (the ACT + masks baseline) says so with a true
+    ``uses_masks`` attribute; QueryPolicy then calls ``predict(rgb, x_t, e_t, masks=IMAGE)`` with the
+    union of the current frame's detected masks as a uint8 H×W×3 image (255 on a fruit,
+    ``harvest_bt.learning.features.mask_image``). Policies without the attribute never get ``masks``.
+    """
 
     name: str
 

@@ -185,7 +185,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_collect(args: argparse.Namespace) -> int:
     from harvest_bt.learning.collect import collect
 
-    options = {"overwrite": args.overwrite}
+    options = {"overwrite": args.overwrite, "masks": not args.no_masks}
     if args.image_shape:
         options["image_shape"] = tuple(args.image_shape)
     try:
@@ -301,6 +301,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-resume", action="store_true", help="refuse an existing dataset instead of continuing it")
     p.add_argument("--overwrite", action="store_true", help="delete an existing dataset first")
     p.add_argument("--image-shape", type=int, nargs=2, metavar=("H", "W"), help="recorded image size (default 96 128)")
+    p.add_argument("--no-masks", action="store_true",
+                   help="do not record the fruit-mask image (observation.images.masks, the act-mask baseline's input)")
     p.set_defaults(func=cmd_collect)
 
     p = sub.add_parser("train-policy", help="train a policy through LeRobot on collected demonstrations")

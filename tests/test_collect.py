@@ -13,7 +13,8 @@ from harvest_bt.drivers.profiles import load_profile
 from harvest_bt.learning.collect import (CHECKPOINT_FILE, LOG_FILE, PRESET_SEEDS, CollectReport, collect,
                                          episode_seed)
 from harvest_bt.learning.features import (ACTION_KEY, ACTION_NAMES, DATASET_FEATURES, ENV_KEY, ENV_NAMES, FPS,
-                                          IMAGE_KEY, REPO_ID, STATE_KEY, STATE_NAMES, TASK, downscale)
+                                          IMAGE_KEY, MASK_KEY, REPO_ID, STATE_KEY, STATE_NAMES, TASK, downscale,
+                                          mask_image)
 from harvest_bt.learning.recorder import DemoRecorder
 from harvest_bt.run import run_tree
 
@@ -28,6 +29,13 @@ def test_features_and_seeds():
     assert features[ENV_KEY]["shape"] == (8,) and features[ENV_KEY]["names"] == ENV_NAMES
     assert features[ACTION_KEY]["shape"] == (7,) and features[ACTION_KEY]["names"] == ACTION_NAMES
     assert DATASET_FEATURES((240, 320), use_videos=False)[IMAGE_KEY]["dtype"] == "image"
+    assert MASK_KEY not in features
+    assert DATASET_FEATURES((240, 320), masks=True)[MASK_KEY] == features[IMAGE_KEY]
+    union = mask_image([np.eye(4, dtype=bool), np.fliplr(np.eye(4, dtype=bool))], (4, 4))
+    assert union.shape == (4, 4, 3) and union.dtype == np.uint8
+    assert np.array_equal(union[..., 0], 255 * (np.eye(4) + np.fliplr(np.eye(4)) > 0)) and not mask_image([], (2, 3)).any()
+    with pytest.raises(ValueError, match="mask of shape"):
+        mask_image([np.ones((3, 3), bool)], (4, 4))
     rgb = np.random.default_rng(0).integers(0, 255, (480, 640, 3), dtype=np.uint8)
     small = downscale(rgb, (240, 320))
     assert small.shape == (240, 320, 3) and small.dtype == np.uint8
@@ -38,7 +46,9 @@ def test_features_and_seeds():
 
 
 class Spy:
-    """The demonstrator, remembering what QueryPolicy gave it."""
+    """The demonstrator, remembering what QueryPolicy gave it (masks too: it says it uses them)."""
+
+    uses_masks = True
 
     def __init__(self, inner):
         self.inner, self.name, self.calls = inner, inner.name, []
@@ -46,8 +56,8 @@ class Spy:
     def reset(self):
         self.inner.reset()
 
-    def predict(self, rgb, x_t, e_t):
-        self.calls.append((np.array(rgb), np.array(x_t), np.array(e_t)))
+    def predict(self, rgb, x_t, e_t, masks=None):
+        self.calls.append((np.array(rgb), np.array(x_t), np.array(e_t), np.array(masks)))
         return self.inner.predict(rgb, x_t, e_t)
 
 
@@ -61,7 +71,8 @@ def test_the_recorder_takes_what_the_policy_is_given_and_does_not_change_the_run
     seed = episode_seed(0, 1)
     drivers = sim_drivers(seed)
     drivers.policy = Spy(drivers.policy)
-    recorder = DemoRecorder(drivers, SHAPE)
+    drivers.detector.dropout = 0.0  # every fruit detected: the recorded masks are then the detector's
+    recorder = DemoRecorder(drivers, SHAPE, masks=True)
     with recorder:
         report = run_tree(library, "harvest", drivers, overrides={"max_attempts": 1})
     assert "execute_action" not in vars(drivers.motion)  # detached
@@ -71,10 +82,13 @@ def test_the_recorder_takes_what_the_policy_is_given_and_does_not_change_the_run
     queries = [i for i, f in enumerate(frames) if f.query]
     assert queries == list(range(0, len(frames), K)) and len(queries) == len(calls)
     assert np.allclose(np.diff([f.stamp for f in frames]), 1.0 / FPS, atol=1e-6)
-    for i, (rgb, x_t, e_t) in zip(queries, calls):
+    for i, (rgb, x_t, e_t, masks) in zip(queries, calls):
         f = frames[i]
         assert np.array_equal(f.state, x_t) and np.array_equal(f.env, e_t)
         assert np.array_equal(f.image, downscale(rgb, SHAPE))  # the camera's pixels, downscaled
+        # QueryPolicy gave the union of the detected masks; the recorder took the same view's masks
+        assert masks.shape == rgb.shape and set(np.unique(masks)) <= {0, 255} and masks.any()
+        assert np.array_equal(f.masks, downscale(masks, SHAPE))
     env = np.array([f.env for f in frames])
     state = np.array([f.state for f in frames])
     assert np.allclose(env[:, :3], env[:, 3:6] - state[:, :3], atol=1e-6)  # eq. (9)
@@ -83,7 +97,9 @@ def test_the_recorder_takes_what_the_policy_is_given_and_does_not_change_the_run
     assert set(changed) <= set(queries)
     assert frames[-1].action[6] == 0.0 and frames[0].action[6] == 1.0  # opens on the way, closes at the end
     # the same run without a recorder: the same attempt, to the millimetre and the tick
-    plain = run_tree(library, "harvest", sim_drivers(seed), overrides={"max_attempts": 1})
+    plain_drivers = sim_drivers(seed)
+    plain_drivers.detector.dropout = 0.0
+    plain = run_tree(library, "harvest", plain_drivers, overrides={"max_attempts": 1})
     assert plain.attempts == report.attempts and plain.result.ticks == report.result.ticks
 
 
@@ -110,6 +126,7 @@ def test_collect_loads_in_lerobot_and_resumes(tmp_path):
     assert ds.fps == FPS and ds.num_episodes == 2 and ds.num_frames == report.frames
     features = ds.meta.features
     assert features[IMAGE_KEY]["dtype"] == "video" and tuple(features[IMAGE_KEY]["shape"]) == (*SHAPE, 3)
+    assert features[MASK_KEY]["dtype"] == "video" and tuple(features[MASK_KEY]["shape"]) == (*SHAPE, 3)
     for key, names in ((STATE_KEY, STATE_NAMES), (ENV_KEY, ENV_NAMES), (ACTION_KEY, ACTION_NAMES)):
         assert features[key]["dtype"] == "float32" and list(features[key]["names"]) == names
     item = ds[0]
@@ -118,6 +135,9 @@ def test_collect_loads_in_lerobot_and_resumes(tmp_path):
     assert tuple(item[ACTION_KEY].shape) == (7,) and str(item[ACTION_KEY].dtype) == "torch.float32"
     assert item["task"] == TASK
     assert float(item[IMAGE_KEY].std()) > 0.02  # a real picture, not a blank frame
+    mask = item[MASK_KEY].numpy()  # a grey image (the codec), bright on the fruits, dark elsewhere
+    assert mask.shape == (3, *SHAPE) and 0.01 < float((mask > 0.5).mean()) < 0.6
+    assert np.allclose(mask[0], mask[1], atol=0.1) and np.allclose(mask[0], mask[2], atol=0.1)
 
     cols = columns(ds)
     env, state, action = cols[ENV_KEY], cols[STATE_KEY], cols[ACTION_KEY]

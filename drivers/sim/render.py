@@ -135,24 +135,32 @@ class SimRenderer:
     def __exit__(self, *exc):
         self.close()
 
+    def fruit_segmentation(self) -> np.ndarray:
+        """The segmentation pass alone of the current state (H×W int32: fruit id, −1 elsewhere), as
+        ``render().segmentation``; for recorders that need the fruit masks without a full frame."""
+        self.renderer.update_scene(self.world.data, camera=self.world.camera_id)
+        return self._segmentation_pass()[0]
+
+    def _segmentation_pass(self) -> tuple[np.ndarray, np.ndarray]:
+        """(fruit-id segmentation, leaf mask) of the scene already updated in the renderer."""
+        r, mujoco = self.renderer, self._mj
+        r.enable_segmentation_rendering()
+        seg = r.render()
+        r.disable_segmentation_rendering()
+        objid, objtype = seg[..., 0], seg[..., 1]
+        is_geom = (objtype == int(mujoco.mjtObj.mjOBJ_GEOM)) & (objid >= 0)
+        gid = np.where(is_geom, objid, 0)
+        return np.where(is_geom, self._fruit_lut[gid], -1).astype(np.int32), is_geom & self._leaf_lut[gid]
+
     def render(self) -> RenderOutput:
         """Render the current state of the world from the wrist camera."""
         world, r, cfg = self.world, self.renderer, self.config
-        mujoco = self._mj
         r.update_scene(world.data, camera=world.camera_id)
         rgb = r.render().copy()
         r.enable_depth_rendering()
         depth_gl = r.render()
         r.disable_depth_rendering()
-        r.enable_segmentation_rendering()
-        seg = r.render()
-        r.disable_segmentation_rendering()
-
-        objid, objtype = seg[..., 0], seg[..., 1]
-        is_geom = (objtype == int(mujoco.mjtObj.mjOBJ_GEOM)) & (objid >= 0)
-        gid = np.where(is_geom, objid, 0)
-        segmentation = np.where(is_geom, self._fruit_lut[gid], -1).astype(np.int32)
-        leaf_mask = is_geom & self._leaf_lut[gid]
+        segmentation, leaf_mask = self._segmentation_pass()
 
         depth_true = np.asarray(depth_gl, dtype=np.float32)
         out_of_range = (depth_true < cfg.near) | (depth_true > cfg.far) | ~np.isfinite(depth_true)

@@ -84,12 +84,9 @@ from typing import Any
 import numpy as np
 
 # The dataset schema (DESIGN §8) and the one downscale shared by the recorder and the policy driver.
-from .features import ACTION_KEY, ENV_KEY, IMAGE_KEY, STATE_KEY, downscale
+from .features import ACTION_KEY, ENV_KEY, IMAGE_KEY, MASK_KEY, STATE_KEY, downscale
 
 log = logging.getLogger(__name__)
-
-#: The fruit-mask image of the act-mask baseline (added by the dataset side; not in features.py yet).
-MASK_KEY = "observation.images.masks"
 
 #: The ACT methods (HarvestPoint-ACT and its two ACT baselines).
 METHODS = ("hp-act", "act-rgb", "act-mask")

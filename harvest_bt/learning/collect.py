@@ -60,6 +60,7 @@ PRESET_SEEDS = frozenset({11, 23, 37, 41})
 OPTIONS = {
     "image_shape": DEFAULT_IMAGE_SHAPE,   # (H, W) of the recorded wrist images
     "use_videos": USE_VIDEOS,             # images as AV1 video (True) or PNG in parquet (False)
+    "masks": True,                        # also record the fruit-mask image (the act-mask baseline's input)
     "repo_id": REPO_ID,                   # a local name; nothing is pushed
     "tree": "harvest",
     "profile": "sim",
@@ -278,7 +279,7 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
     world = drivers.extras.get("world")
     layout = getattr(world, "layout", None)
     result.layout = getattr(layout, "name", None) or f"seed-{seed}"
-    recorder = DemoRecorder(drivers, settings["image_shape"])
+    recorder = DemoRecorder(drivers, settings["image_shape"], masks=bool(settings["masks"]))
     try:
         with recorder:
             report = run_tree(library, settings["tree"], drivers, out_dir=None, overrides=overrides,
@@ -340,6 +341,7 @@ def _identity(settings: dict[str, Any]) -> dict[str, Any]:
     return {"seed": settings["seed"], "tree": settings["tree"], "profile": settings["profile"],
             "config": settings["config"] or {}, "params": settings["params"] or {}, "targets": settings["targets"],
             "image_shape": list(settings["image_shape"]), "use_videos": bool(settings["use_videos"]),
+            "masks": bool(settings["masks"]),
             "fps": FPS, "task": TASK}
 
 
@@ -389,7 +391,8 @@ def _open_dataset(out_dir: Path, settings: dict[str, Any], resume: bool):
         out_dir.rmdir()  # LeRobotDataset.create wants to make the folder itself
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     dataset = LeRobotDataset.create(repo_id=repo_id, fps=FPS,
-                                    features=DATASET_FEATURES(settings["image_shape"], settings["use_videos"]),
+                                    features=DATASET_FEATURES(settings["image_shape"], settings["use_videos"],
+                                                              masks=bool(settings["masks"])),
                                     root=out_dir, use_videos=bool(settings["use_videos"]))
     _write_json_atomic(out_dir / CONFIG_FILE, identity)
     (out_dir / LOG_FILE).touch()

@@ -16,12 +16,18 @@ One frame per executed policy action at the control rate f = 12 Hz:
 - ``observation.environment_state`` (8): e_t of eq. (9) = [dx, dy, dz, px, py, pz, valid, confidence]
   (P̂ − p, P̂, v, ĉ), in the base frame.
 - ``action`` (7): [dx, dy, dz, drx, dry, drz, gripper] (Δp, Δr in the base frame, target opening).
+- ``observation.images.masks`` (recorded with ``masks=True``, the default of ``harvest-bt collect``):
+  the union of every detected fruit's mask in the same view, 255 inside a fruit and 0 elsewhere,
+  replicated over three channels (LeRobot's ACT backbone takes 3-channel images) and downscaled
+  with the same :func:`downscale` (so edges are grey) — the input of the ACT + masks baseline
+  (:func:`mask_image`). Stored as video like the RGB.
 
 Every vector is float32. :func:`DATASET_FEATURES` builds the LeRobot ``features`` dict.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -31,6 +37,7 @@ TASK = "harvest the selected orange"
 REPO_ID = "harvest-bt/demos"
 
 IMAGE_KEY = "observation.images.wrist"
+MASK_KEY = "observation.images.masks"
 STATE_KEY = "observation.state"
 ENV_KEY = "observation.environment_state"
 ACTION_KEY = "action"
@@ -45,14 +52,17 @@ DEFAULT_IMAGE_SHAPE: tuple[int, int] = (96, 128)
 USE_VIDEOS = True
 
 
-def DATASET_FEATURES(image_shape: tuple[int, int] = DEFAULT_IMAGE_SHAPE, use_videos: bool = USE_VIDEOS) -> dict[str, dict[str, Any]]:  # noqa: N802
-    """The LeRobot ``features`` dict of the demonstrations for images of ``image_shape`` = (H, W)."""
+def DATASET_FEATURES(image_shape: tuple[int, int] = DEFAULT_IMAGE_SHAPE, use_videos: bool = USE_VIDEOS,  # noqa: N802
+                     masks: bool = False) -> dict[str, dict[str, Any]]:
+    """The LeRobot ``features`` dict of the demonstrations for images of ``image_shape`` = (H, W);
+    ``masks`` adds the fruit-mask image (:data:`MASK_KEY`)."""
     h, w = (int(v) for v in image_shape)
     if h <= 0 or w <= 0:
         raise ValueError(f"image_shape must be two positive ints (height, width), got {image_shape!r}")
+    image = {"dtype": "video" if use_videos else "image", "shape": (h, w, 3), "names": ["height", "width", "channels"]}
     return {
-        IMAGE_KEY: {"dtype": "video" if use_videos else "image", "shape": (h, w, 3),
-                    "names": ["height", "width", "channels"]},
+        IMAGE_KEY: dict(image),
+        **({MASK_KEY: dict(image)} if masks else {}),
         STATE_KEY: {"dtype": "float32", "shape": (len(STATE_NAMES),), "names": list(STATE_NAMES)},
         ENV_KEY: {"dtype": "float32", "shape": (len(ENV_NAMES),), "names": list(ENV_NAMES)},
         ACTION_KEY: {"dtype": "float32", "shape": (len(ACTION_NAMES),), "names": list(ACTION_NAMES)},
@@ -71,6 +81,19 @@ def downscale(rgb: np.ndarray, shape: tuple[int, int] = DEFAULT_IMAGE_SHAPE) -> 
         return np.ascontiguousarray(rgb, dtype=np.uint8).copy()
     interpolation = cv2.INTER_AREA if h <= rgb.shape[0] and w <= rgb.shape[1] else cv2.INTER_LINEAR
     return cv2.resize(np.ascontiguousarray(rgb, dtype=np.uint8), (w, h), interpolation=interpolation)
+
+
+def mask_image(masks: Iterable[np.ndarray], frame_shape: tuple[int, int]) -> np.ndarray:
+    """The union of the fruit ``masks`` (boolean H×W each, the camera's resolution ``frame_shape``) as
+    a uint8 H×W×3 image: 255 on any fruit, 0 elsewhere (all zeros when there is no mask)."""
+    h, w = (int(v) for v in frame_shape)
+    union = np.zeros((h, w), dtype=bool)
+    for m in masks:
+        m = np.asarray(m, dtype=bool)
+        if m.shape != (h, w):
+            raise ValueError(f"a fruit mask of shape {m.shape} in a {h}×{w} frame")
+        union |= m
+    return np.repeat((union.astype(np.uint8) * 255)[..., None], 3, axis=2)
 
 
 def image_shape_of(features: dict[str, dict[str, Any]]) -> tuple[int, int]:

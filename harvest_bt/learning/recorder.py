@@ -13,6 +13,11 @@ control step:
 - e_t by eq. (9) from the blackboard's held target (``/target/P_hat``, ``/target/valid``,
   ``/target/confidence``: what tracking last produced), as QueryPolicy forms it;
 
+- with ``masks=True``, the fruit-mask image of the same view (:func:`~.features.mask_image`): on the
+  sim the renderer's segmentation pass alone (~5 ms), every fruit still on its magnet with at least
+  the detector's ``min_pixels`` visible — the masks the sim detector reports, without its random
+  misses (a detector miss would have to draw from the detector's generator and change the run);
+
 then records the action as sent (float32). An action the motion driver rejects or cannot reach is
 not recorded (the attempt fails then, and its demonstration is dropped anyway).
 """
@@ -30,7 +35,8 @@ import py_trees
 from harvest_bt import blackboard as bbk
 from harvest_bt.method.state import ee_state, harvest_point_state
 
-from .features import ACTION_KEY, DEFAULT_IMAGE_SHAPE, ENV_KEY, IMAGE_KEY, STATE_KEY, TASK, downscale
+from .features import (ACTION_KEY, DEFAULT_IMAGE_SHAPE, ENV_KEY, IMAGE_KEY, MASK_KEY, STATE_KEY, TASK, downscale,
+                       mask_image)
 
 
 @dataclass
@@ -43,11 +49,15 @@ class DemoFrame:
     action: np.ndarray     # float32 (7,)
     stamp: float           # run clock (s) at the observation
     query: bool            # the first action of a freshly queried chunk
+    masks: np.ndarray | None = None  # uint8 H×W×3 fruit-mask image at the policy's resolution
 
     def to_lerobot(self, task: str = TASK) -> dict[str, Any]:
         """As a ``LeRobotDataset.add_frame`` dict (with its mandatory ``task``)."""
-        return {IMAGE_KEY: self.image, STATE_KEY: self.state, ENV_KEY: self.env, ACTION_KEY: self.action,
-                "task": task}
+        frame = {IMAGE_KEY: self.image, STATE_KEY: self.state, ENV_KEY: self.env, ACTION_KEY: self.action,
+                 "task": task}
+        if self.masks is not None:
+            frame[MASK_KEY] = self.masks
+        return frame
 
 
 def sim_rgb_source(renderer: Any) -> Callable[[], np.ndarray]:
@@ -64,6 +74,19 @@ def sim_rgb_source(renderer: Any) -> Callable[[], np.ndarray]:
         return mj_renderer.render()
 
     return rgb
+
+
+def sim_mask_source(renderer: Any, min_pixels: int = 1) -> Callable[[], np.ndarray]:
+    """The fruit-mask image (full resolution, :func:`~.features.mask_image`) of the sim's current view:
+    the segmentation pass alone, the fruits still on their magnet with ≥ ``min_pixels`` visible."""
+    world = renderer.world
+
+    def masks() -> np.ndarray:
+        seg = renderer.fruit_segmentation()
+        ids = [int(i) for i in np.unique(seg) if i >= 0 and world.is_attached(int(i))]
+        return mask_image([m for m in (seg == i for i in ids) if np.count_nonzero(m) >= min_pixels], seg.shape)
+
+    return masks
 
 
 class _BlackboardFrameSource:
@@ -87,10 +110,13 @@ class DemoRecorder:
     ``renderer``, else the last frame on the blackboard). Use :meth:`attach`/:meth:`detach` or
     ``with DemoRecorder(drivers) as rec: run_tree(...)``; ``frames`` holds the recording, ``clear()``
     starts over. ``record_time_s`` is the wall time spent recording (render, downscale, states).
+    ``masks`` records the fruit-mask image too, from ``mask_source`` (a callable giving the full-size
+    H×W×3 mask image; default: :func:`sim_mask_source` of the sim renderer, else an error).
     """
 
     def __init__(self, drivers: Any, image_shape: tuple[int, int] = DEFAULT_IMAGE_SHAPE,
-                 rgb_source: Callable[[], np.ndarray] | None = None) -> None:
+                 rgb_source: Callable[[], np.ndarray] | None = None, masks: bool = False,
+                 mask_source: Callable[[], np.ndarray] | None = None) -> None:
         self.drivers = drivers
         self.image_shape = (int(image_shape[0]), int(image_shape[1]))
         self.frames: list[DemoFrame] = []
@@ -106,6 +132,15 @@ class DemoRecorder:
             self.rgb_source = sim_rgb_source(renderer)
         else:
             self.rgb_source = _BlackboardFrameSource(self._blackboard)
+        self.mask_source: Callable[[], np.ndarray] | None = None
+        if masks:
+            if mask_source is not None:
+                self.mask_source = mask_source
+            elif renderer is not None and hasattr(renderer, "fruit_segmentation"):
+                detector = getattr(drivers, "detector", None)
+                self.mask_source = sim_mask_source(renderer, int(getattr(detector, "min_pixels", 1)))
+            else:
+                raise ValueError("DemoRecorder(masks=True) needs a mask_source on drivers without a sim renderer")
 
     # -- attaching ---------------------------------------------------------------------------------------
 
@@ -176,6 +211,7 @@ class DemoRecorder:
     def _execute(self, action: np.ndarray):
         t0 = time.perf_counter()
         image, x_t, e_t, query = self.observe()
+        masks = downscale(self.mask_source(), self.image_shape) if self.mask_source is not None else None
         stamp = float(self.drivers.clock.now())
         self.record_time_s += time.perf_counter() - t0
         result = self._original(action)
@@ -184,5 +220,5 @@ class DemoRecorder:
             return result
         self.frames.append(DemoFrame(image=image, state=x_t, env=e_t,
                                      action=np.asarray(action, dtype=np.float32).reshape(7).copy(),
-                                     stamp=stamp, query=query))
+                                     stamp=stamp, query=query, masks=masks))
         return result
