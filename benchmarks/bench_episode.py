@@ -27,6 +27,7 @@ def main() -> None:
     for layout in ("sparse", "moderate", "dense", "clustered"):
         for dumps in (False, True):
             profile = load_profile("sim")
+            profile.config["policy"] = {"type": "demonstrator"}  # the scripted one, not the shipped ACT
             profile.config["layout"] = layout
             drivers = profile.build()
             with tempfile.TemporaryDirectory() as tmp:

@@ -136,7 +136,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.policy is not None:
         if "policy" not in profile.config:
             raise UsageError(f"profile '{profile.name}' takes no --policy")
-        profile.config["policy"] = {"type": "act", "checkpoint": args.policy}
+        profile.config["policy"] = ({"type": "demonstrator"} if args.policy == "demonstrator"
+                                    else {"type": "act", "checkpoint": args.policy})
     library = _library(args.trees)
     # a profile's parameters apply where the tree has them; --set names must exist in the tree
     scope = library.params_of(args.name)
@@ -285,7 +286,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", default="sim", help="driver profile name or file (default: sim, the MuJoCo canopy)")
     p.add_argument("--layout", default=None, help="a preset layout of the sim profile (sparse, moderate, dense, clustered)")
     p.add_argument("--policy", default=None, metavar="CHECKPOINT",
-                   help="a LeRobot ACT checkpoint (harvest-bt train-policy) instead of the profile's policy")
+                   help="instead of the profile's policy: a LeRobot checkpoint (harvest-bt train-policy), "
+                        "shipped:NAME, or 'demonstrator' (the scripted demonstrator)")
     p.add_argument("--seed", type=int, default=None,
                    help="seed of the scene and its noise (same seed, same run); without --layout the sim generates a layout from it")
     p.add_argument("--out", default=None, help="output directory (default: runs/NAME)")
@@ -320,7 +322,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--methods", required=True,
                    help="name=CHECKPOINT,... (an ACT checkpoint per method); 'demonstrator' = the scripted demonstrator")
     p.add_argument("--cases", type=int, default=25, help="attempts per method")
-    p.add_argument("--seed", type=int, default=0, help="varies the sensor and detector noise reproducibly")
+    p.add_argument("--seed", type=int, default=0,
+                   help="varies the layouts and the sensor/detector noise reproducibly (0: the four presets "
+                        "themselves; n: variant n of each preset)")
     p.add_argument("--tree", default="harvest")
     p.add_argument("--out", default="runs/eval")
     p.set_defaults(func=cmd_eval)

@@ -63,6 +63,7 @@ class Spy:
 
 def sim_drivers(seed):
     profile = load_profile("sim")
+    profile.config["policy"] = {"type": "demonstrator"}  # the scripted one, not the shipped ACT
     profile.config["layout"] = None
     return profile.build(seed=seed)
 

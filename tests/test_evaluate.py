@@ -33,10 +33,10 @@ def evaluated(tmp_path_factory):
 
     real = sim_profile.make_policy
 
-    def make_policy(config, control_rate, seed):
+    def make_policy(config, control_rate, seed, demonstrator=None):
         if config.get("checkpoint") == "crashing-policy":
             return CrashingPolicy()
-        return real(config, control_rate, seed)
+        return real(config, control_rate, seed, demonstrator)
 
     mp = pytest.MonkeyPatch()
     mp.setattr(sim_profile, "make_policy", make_policy)
@@ -145,3 +145,4 @@ def test_plan_is_reproducible_and_rounds_differ():
     assert plan == ev.episode_plan(7, max_rounds=3)
     seeds = {p["round"]: p["noise_seed"] for p in plan}
     assert seeds[0] == 7 and len(set(seeds.values())) == 3
+    assert {p["variant"] for p in plan} == {7} and {p["variant"] for p in ev.episode_plan(0, 2)} == {0}

@@ -24,6 +24,7 @@ def test_collect_train_load_and_run_one_attempt(library, tmp_path):
     assert trained.step == 4
     policy = LeRobotPolicy.from_checkpoint(tmp_path / "train")
     profile = load_profile("sim")
+    profile.config["policy"] = {"type": "demonstrator"}  # the scripted one, not the shipped ACT
     drivers = profile.build()
     drivers.policy = policy
     run = run_tree(library, "harvest", drivers, out_dir=tmp_path / "run", overrides={"max_attempts": 1})

@@ -121,6 +121,25 @@ def test_unknown_preset_is_a_clear_error():
         assert name in msg
 
 
+def test_preset_variants_are_reproducible_layouts_of_the_same_kind():
+    from harvest_bt.drivers.sim.layouts import PRESET_PARAMS, preset_variant, variant_seed
+    from harvest_bt.learning.collect import episode_seed
+
+    assert preset_variant("dense", 0) is preset("dense")
+    demo_seeds = {episode_seed(s, i) for s in range(3) for i in range(300)}
+    for name, params in PRESET_PARAMS.items():
+        a, b = preset_variant(name, 1), preset_variant(name, 2)
+        assert a.name == f"{name}~1" and len(a.fruits) == len(preset(name).fruits) == params["n_fruits"]
+        assert a == preset_variant(name, 1)                      # same variant, same layout
+        assert a.fruits != b.fruits != preset(name).fruits       # another variant, other fruit
+        assert a.seed not in {p["seed"] for p in PRESET_PARAMS.values()} | demo_seeds
+        assert a.seed in {variant_seed(name, 1, r) for r in range(100)}
+    with pytest.raises(ValueError, match="variant must be"):
+        preset_variant("sparse", -1)
+    with pytest.raises(ValueError, match="unknown layout preset"):
+        preset_variant("jungle", 1)
+
+
 def test_presets_are_listed_and_documented():
     names = list_layouts()
     assert names == ["sparse", "moderate", "dense", "clustered"]

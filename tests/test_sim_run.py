@@ -15,6 +15,7 @@ from harvest_bt.trace import check_limits
 
 def sim_run(library, tmp_path, layout="moderate", seed=None, **params):
     profile = load_profile("sim")
+    profile.config["policy"] = {"type": "demonstrator"}  # the scripted one, not the shipped ACT
     profile.config["layout"] = layout
     drivers = profile.build(seed=seed)
     report = run_tree(library, "harvest", drivers, out_dir=tmp_path, overrides=params)
@@ -75,6 +76,7 @@ class ExplodingAfterOneChunk:
 
 def test_a_nan_chunk_fails_the_attempt_and_a_crash_halts_with_the_arm_at_rest(library, tmp_path):
     profile = load_profile("sim")
+    profile.config["policy"] = {"type": "demonstrator"}  # the scripted one, not the shipped ACT
     drivers = profile.build()
     drivers.policy = ExplodingAfterOneChunk(drivers.policy)
     report = run_tree(library, "harvest", drivers, out_dir=tmp_path)

@@ -31,6 +31,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -790,13 +791,26 @@ def generate_layout(seed: int, n_fruits: int = 6, leaf_density: float = 0.35, *,
 # ---------------------------------------------------------------------------------------------------
 
 
+#: The generator arguments of the four named layouts (the paper's 4 evaluation layouts).
+PRESET_PARAMS: dict[str, dict[str, Any]] = {
+    "sparse": {"seed": 11, "n_fruits": 5, "leaf_density": 0.1},
+    "moderate": {"seed": 23, "n_fruits": 6, "leaf_density": 0.4},
+    "dense": {"seed": 37, "n_fruits": 7, "leaf_density": 0.85},
+    "clustered": {"seed": 41, "n_fruits": 7, "leaf_density": 0.25, "cluster": 0.8},
+}
+
+
+def _preset_layout(name: str) -> Layout:
+    return generate_layout(name=name, **PRESET_PARAMS[name])
+
+
 def sparse() -> Layout:
     """``sparse``: 5 oranges hanging free on separate branches, few leaves (seed 11, leaf_density 0.1).
 
     The easy end of Table II: from the home view four fruits have φ = 0 and one a leaf over its edge
     (φ ≈ 0.4); every harvest point is visible.
     """
-    return generate_layout(11, n_fruits=5, leaf_density=0.1, name="sparse")
+    return _preset_layout("sparse")
 
 
 def moderate() -> Layout:
@@ -804,7 +818,7 @@ def moderate() -> Layout:
     (seed 23, leaf_density 0.4): φ from the home view ≈ 0.23, 0.26, 0.30, 0.56, 0.68, 0.90 — every
     occlusion level once or twice; every harvest point visible.
     """
-    return generate_layout(23, n_fruits=6, leaf_density=0.4, name="moderate")
+    return _preset_layout("moderate")
 
 
 def dense() -> Layout:
@@ -812,7 +826,7 @@ def dense() -> Layout:
     front of most fruits, φ ≈ 0.64 for one and 0.8–1.0 for the others, some seen only through a
     window between leaves (visible fraction down to a few %, harvest point hidden for two).
     """
-    return generate_layout(37, n_fruits=7, leaf_density=0.85, name="dense")
+    return _preset_layout("dense")
 
 
 def clustered() -> Layout:
@@ -821,12 +835,50 @@ def clustered() -> Layout:
     outline in turn borders its neighbours; φ ≈ 0.24–0.68 with one rear fruit at φ ≈ 1 (9 % visible).
     Least-occluded-first matters: reaching a rear fruit first plows through the front ones.
     """
-    return generate_layout(41, n_fruits=7, leaf_density=0.25, cluster=0.8, name="clustered")
+    return _preset_layout("clustered")
 
 
 #: The four named layouts (the paper's 4 evaluation layouts): name → a function building it.
 PRESETS: dict[str, Callable[[], Layout]] = {"sparse": sparse, "moderate": moderate, "dense": dense,
                                              "clustered": clustered}
+
+#: salt of the variant seeds (:func:`variant_seed`), so they are not the demonstrations' seeds
+_VARIANT_SALT = 0x5EED_7A21
+
+
+def variant_seed(name: str, variant: int, retry: int = 0) -> int:
+    """The generator seed of variant ``variant`` ≥ 1 of preset ``name`` (``retry``: the next one when a
+    seed's fruits do not fit). Derived from the preset's seed through a salted ``SeedSequence``, never
+    one of the four presets' seeds."""
+    base = PRESET_PARAMS[name]["seed"]
+    preset_seeds = {p["seed"] for p in PRESET_PARAMS.values()}
+    k = 0
+    while True:
+        words = [int(base), int(variant), int(retry), _VARIANT_SALT] + ([k] if k else [])
+        seed = int(np.random.SeedSequence(words).generate_state(1, dtype=np.uint32)[0] % (2**31 - 16))
+        if seed not in preset_seeds:
+            return seed
+        k += 1
+
+
+def preset_variant(name: str, variant: int = 0) -> Layout:
+    """Preset ``name`` (``variant`` 0) or another layout of the same kind: the preset's generator
+    arguments (fruit count, leaf density, clustering) with :func:`variant_seed` — same arguments, same
+    layout. Named ``"<name>~<variant>"``. ValueError for an unknown name or a negative variant."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown layout preset {name!r}; presets: {', '.join(PRESETS)}")
+    variant = int(variant)
+    if variant < 0:
+        raise ValueError(f"layout variant must be ≥ 0, got {variant}")
+    if variant == 0:
+        return preset(name)
+    params = {k: v for k, v in PRESET_PARAMS[name].items() if k != "seed"}
+    for retry in range(100):
+        try:
+            return generate_layout(variant_seed(name, variant, retry), name=f"{name}~{variant}", **params)
+        except ValueError:  # the fruits did not fit with this seed: the next derived one
+            continue
+    raise ValueError(f"no {name} layout variant {variant} fits after 100 seeds")  # pragma: no cover
 
 
 def list_layouts() -> list[str]:

@@ -1,9 +1,11 @@
 """Builds the sim drivers of a profile (``backend: harvest_bt.drivers.sim.profile:build``).
 
 ``config`` keys (all optional; see trees/profiles/sim.yaml): ``layout`` (a preset name; with a run
-seed and no layout, a layout is generated from the seed), ``timestep``, ``servo_rate``, ``camera``
+seed and no layout, a layout is generated from the seed), ``layout_variant`` (0: the preset itself;
+n ≥ 1: another layout of the preset's kind, :func:`~.layouts.preset_variant`), ``timestep``, ``servo_rate``, ``camera``
 (:class:`~.render.CameraConfig` fields), ``detector`` (:class:`~.devices.SimGroundTruthDetector`
-options), ``lost_frame_rate``, ``policy`` (``type: demonstrator`` with its options), ``motion``
+options), ``lost_frame_rate``, ``policy`` (``type: act`` with a ``checkpoint``, or ``type: demonstrator``),
+``demonstrator`` (:class:`~harvest_bt.drivers.demonstrator.ScriptedDemonstrator` options), ``motion``
 (:class:`~harvest_bt.motion.executor.CartesianExecutor` options), ``bin_pose``.
 """
 
@@ -21,7 +23,7 @@ from harvest_bt.motion.kinematics import ArmKinematics
 from harvest_bt.runtime import Drivers
 
 from .devices import SimArm, SimCamera, SimClock, SimGripper, SimGroundTruthDetector, SimReferee
-from .layouts import generate_layout, list_layouts, preset
+from .layouts import generate_layout, list_layouts, preset_variant
 from .render import CameraConfig, SimRenderer
 from .world import HOME_Q, SimWorld
 
@@ -40,13 +42,17 @@ def _options(cls: type, given: dict[str, Any], what: str) -> dict[str, Any]:
 
 
 def select_layout(config: dict[str, Any], seed: int | None):
-    """The profile's preset, or a layout generated from ``seed`` when the profile names none."""
+    """The profile's preset (or its ``layout_variant``), or a layout generated from ``seed`` when the
+    profile names none."""
     name = config.get("layout")
     if name is None:
         return generate_layout(0 if seed is None else seed)
     if name not in list_layouts():
         raise ValueError(f"sim profile: unknown layout {name!r} (presets: {', '.join(list_layouts())})")
-    return preset(name)
+    variant = config.get("layout_variant", 0)
+    if isinstance(variant, bool) or not isinstance(variant, int) or variant < 0:
+        raise ValueError(f"sim profile: layout_variant must be an integer ≥ 0, got {variant!r}")
+    return preset_variant(name, variant)
 
 
 def bin_configuration(kinematics: ArmKinematics, position) -> np.ndarray:
@@ -61,11 +67,13 @@ def bin_configuration(kinematics: ArmKinematics, position) -> np.ndarray:
     return result.q
 
 
-def make_policy(policy_config: dict[str, Any], control_rate: float, seed: int):
-    """``type: demonstrator`` (its options) or ``type: act`` with ``checkpoint: PATH`` (a LeRobot checkpoint)."""
+def make_policy(policy_config: dict[str, Any], control_rate: float, seed: int,
+                demonstrator: dict[str, Any] | None = None):
+    """``type: demonstrator`` (options from ``demonstrator``, then the policy config's own) or
+    ``type: act`` with ``checkpoint``: a LeRobot checkpoint path or ``shipped:<name>``."""
     kind = policy_config.pop("type", "demonstrator")
     if kind == "demonstrator":
-        return ScriptedDemonstrator(control_rate=control_rate, seed=seed, **policy_config)
+        return ScriptedDemonstrator(control_rate=control_rate, seed=seed, **{**(demonstrator or {}), **policy_config})
     if kind == "act":
         from harvest_bt.learning.policies import LeRobotPolicy
 
@@ -93,7 +101,8 @@ def build(config: dict[str, Any], seed: int | None = None) -> Drivers:
                                    "home": np.asarray(HOME_Q),
                                    "bin": bin_configuration(kinematics, config.get("bin_position", BIN_DROP_POSITION))},
                                workspace=WORKSPACE, **config.get("motion", {}))
-    policy = make_policy(dict(config.get("policy", {"type": "demonstrator"})), motion.control_rate, noise_seed + 3)
+    policy = make_policy(dict(config.get("policy", {"type": "demonstrator"})), motion.control_rate, noise_seed + 3,
+                         demonstrator=config.get("demonstrator"))
     referee = SimReferee(world, gripper)
     motion.step_observers.append(referee.observe)
     return Drivers(clock=SimClock(world), camera=camera, arm=arm, gripper=gripper, detector=detector,

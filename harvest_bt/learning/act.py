@@ -465,13 +465,37 @@ def last_checkpoint(out_dir: str | Path) -> Path | None:
     return last.resolve() if last.exists() else None
 
 
+#: The checkpoints that ship with harvest-bt (compact fp16 copies, each with a MODEL_CARD.md saying
+#: how it was made), named ``shipped:<name>`` wherever a checkpoint path is taken.
+SHIPPED_DIR = Path(__file__).resolve().parent.parent / "models"
+SHIPPED_PREFIX = "shipped:"
+
+
+def shipped_names() -> list[str]:
+    """The names of the shipped checkpoints (folders of :data:`SHIPPED_DIR` with a ``config.json``)."""
+    if not SHIPPED_DIR.is_dir():
+        return []
+    return sorted(d.name for d in SHIPPED_DIR.iterdir() if (d / "config.json").is_file())
+
+
+def shipped_checkpoint(name: str) -> Path:
+    """The folder of shipped checkpoint ``name``; one-line FileNotFoundError naming those there are."""
+    names = shipped_names()
+    if name not in names:
+        raise FileNotFoundError(f"no shipped checkpoint {name!r} (shipped: {', '.join(names) or 'none'}; "
+                                f"they live in {SHIPPED_DIR})")
+    return SHIPPED_DIR / name
+
+
 def resolve_pretrained_dir(path: str | Path) -> Path:
     """The ``pretrained_model`` directory (``config.json`` + ``model.safetensors``) meant by ``path``:
-    that directory itself, a step directory holding one, or a training output directory (its last
-    checkpoint). Raises FileNotFoundError with one line when there is none."""
+    ``shipped:<name>`` (:func:`shipped_checkpoint`), a directory itself, a step directory holding one,
+    or a training output directory (its last checkpoint). Raises FileNotFoundError with one line when
+    there is none."""
     from lerobot.utils.constants import PRETRAINED_MODEL_DIR
 
-    p = Path(path).expanduser()
+    p = shipped_checkpoint(str(path)[len(SHIPPED_PREFIX):]) if str(path).startswith(SHIPPED_PREFIX) \
+        else Path(path).expanduser()
     if not p.exists():
         raise FileNotFoundError(f"ACT checkpoint not found: {p}")
     if not p.is_dir():
@@ -824,7 +848,7 @@ def export_compact(checkpoint_dir: str | Path, out_dir: str | Path, dtype: str =
 
 __all__ = [
     "ACTION_KEY", "ALL_METHODS", "BASELINES", "DEFAULT_IMAGE_SHAPE", "DIFFUSION_DEFAULTS", "SMOLVLA_VLM",
-    "find_local_model", "hf_cache_dir", "make_diffusion_config", "make_smolvla_config", "ENV_KEY", "IMAGE_KEY", "MASK_KEY", "METHODS", "MODEL_DEFAULTS",
+    "SHIPPED_DIR", "SHIPPED_PREFIX", "shipped_checkpoint", "shipped_names", "find_local_model", "hf_cache_dir", "make_diffusion_config", "make_smolvla_config", "ENV_KEY", "IMAGE_KEY", "MASK_KEY", "METHODS", "MODEL_DEFAULTS",
     "NORMALIZATION_MAPPING_NAMES", "STATE_KEY", "ChunkedFrames", "TrainReport", "downscale", "export_compact",
     "last_checkpoint", "make_config", "method_inputs", "method_of", "open_dataset", "resolve_pretrained_dir",
     "safe_stats", "train",

@@ -265,6 +265,8 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
     result = _Try(index=index, seed=seed)
     profile = load_profile(settings["profile"])
     profile.config["layout"] = None  # generated from the seed
+    if "policy" in profile.config:
+        profile.config["policy"] = {"type": "demonstrator"}  # the demonstrations are the scripted demonstrator's
     for key, value in (settings["config"] or {}).items():
         if isinstance(value, dict) and isinstance(profile.config.get(key), dict):
             profile.config[key] = {**profile.config[key], **copy.deepcopy(value)}

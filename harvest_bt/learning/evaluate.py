@@ -2,7 +2,10 @@
 
 ``evaluate(methods, out_dir, cases=25, seed=0)`` runs, for each method, the tree on the four preset
 layouts of the sim profile in turn (``sparse``, ``moderate``, ``dense``, ``clustered``: 25 fruits,
-never used for demonstrations). On each layout the tree runs the loop of Algorithm 1 until the
+never used for demonstrations). ``seed`` varies the layouts reproducibly: seed 0 is the four presets
+themselves, seed n ≥ 1 their variant n (:func:`~harvest_bt.drivers.sim.layouts.preset_variant`: each
+preset's fruit count, leaf density and clustering with another generator seed, salted so that it is
+neither a preset's nor a demonstration's), and it seeds the sensor and detector noise. On each layout the tree runs the loop of Algorithm 1 until the
 candidate set is empty (or the method has ``cases`` attempts: the episode gets ``max_attempts`` = the
 attempts still needed). One attempt is one case; the 10 s attempt budget is the tree's
 ``attempt_budget``. When a round over the presets gives fewer than ``cases`` attempts, the presets
@@ -117,8 +120,9 @@ def round_seed(seed: int, round_index: int) -> int:
 
 
 def episode_plan(seed: int, max_rounds: int, layouts: tuple[str, ...] = EVAL_LAYOUTS) -> list[dict[str, Any]]:
-    """The episodes every method runs, in order, until it has its cases."""
-    return [{"round": r, "layout": name, "noise_seed": round_seed(seed, r)}
+    """The episodes every method runs, in order, until it has its cases: the layouts of variant ``seed``
+    (0: the presets), round after round with the round's noise seed."""
+    return [{"round": r, "layout": name, "variant": int(seed), "noise_seed": round_seed(seed, r)}
             for r in range(max_rounds) for name in layouts]
 
 
@@ -130,7 +134,10 @@ def policy_config(spec: str | os.PathLike | None) -> dict[str, Any]:
 
 
 def parse_methods(text: str) -> dict[str, str | None]:
-    """``hp-act=runs/train-hp-act,act-rgb=PATH,demonstrator`` → ``{name: spec}`` (the CLI's ``--methods``)."""
+    """``hp-act=runs/train-hp-act,act-rgb=PATH,demonstrator`` → ``{name: spec}`` (the CLI's ``--methods``).
+
+    A bare name is the scripted demonstrator (``demonstrator``), a checkpoint folder of that name when
+    one exists, else the shipped checkpoint of that name (``hp-act`` → ``shipped:hp-act``)."""
     methods: dict[str, str | None] = {}
     for item in (s.strip() for s in text.split(",")):
         if not item:
@@ -143,7 +150,9 @@ def parse_methods(text: str) -> dict[str, str | None]:
             raise ValueError(f"--methods: {name!r} has an empty checkpoint path")
         if name in methods:
             raise ValueError(f"--methods: method {name!r} given twice")
-        methods[name] = spec if sep else (None if name == DEMONSTRATOR else name)
+        if not sep:  # a bare name: the demonstrator, a checkpoint folder of that name, or the shipped one
+            spec = None if name == DEMONSTRATOR else (name if Path(name).exists() else f"shipped:{name}")
+        methods[name] = spec
     if not methods:
         raise ValueError("--methods: no method given")
     return methods
@@ -389,7 +398,8 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     """Evaluate each method on ``cases`` attempts over the preset layouts; write the tables (see the module doc).
 
     ``methods``: name → ``None``/``"demonstrator"`` (scripted demonstrator) or an ACT checkpoint path.
-    ``seed`` sets the sensor/detector noise (round 0 uses it, later rounds derive theirs from it).
+    ``seed`` picks the layouts (0: the presets; n: their variant n) and the sensor/detector noise
+    (round 0 uses it, later rounds derive theirs from it).
     ``max_rounds``: passes over the 4 presets at most. ``dumps``: also write each episode's run dumps
     (ticks.jsonl, replay.html, trace.npz, overlays; large). ``params``: tree parameter overrides
     (``max_attempts`` is set per episode). A method that crashes is recorded as failed and the
@@ -408,6 +418,8 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     cases = int(cases)
     if cases < 1:
         raise ValueError("cases must be ≥ 1")
+    if int(seed) < 0:
+        raise ValueError(f"seed must be ≥ 0, got {seed}")
     if not methods:
         raise ValueError("no method to evaluate")
     dirs = {name: _safe_dirname(name) for name in methods}
@@ -472,8 +484,8 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
                 if needed <= 0:
                     break
                 t_ep = time.perf_counter()
-                meta = {"method": name, "layout": ep["layout"], "round": ep["round"], "episode": episode_index,
-                        "noise_seed": ep["noise_seed"]}
+                meta = {"method": name, "layout": ep["layout"], "variant": ep["variant"], "round": ep["round"],
+                        "episode": episode_index, "noise_seed": ep["noise_seed"]}
                 before = len(m.attempts)
 
                 def on_attempt(record: dict[str, Any], meta=meta, mdir=mdir, m=m) -> None:
@@ -488,8 +500,8 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
                 try:
                     prof = copy.deepcopy(base_profile)
                     prof.config["layout"] = ep["layout"]
-                    prof.config["policy"] = dict(prof.config.get("policy") or {}) \
-                        if cached_policy is None else {"type": DEMONSTRATOR}
+                    prof.config["layout_variant"] = ep["variant"]
+                    prof.config["policy"] = {"type": DEMONSTRATOR}  # a checkpoint's policy replaces it below
                     drivers = prof.build(seed=ep["noise_seed"])
                     if cached_policy is not None:
                         cached_policy.reset()

@@ -1,4 +1,4 @@
-description: "MuJoCo simulated canopy: the harvest arm with a wrist RGB-D camera (D405-like, 640x480), an artificial citrus tree with sprung leaves and magnet-held oranges, a bin; ground-truth detector with noise and dropout; the scripted demonstrator as the policy."
+description: "MuJoCo simulated canopy: the harvest arm with a wrist RGB-D camera (D405-like, 640x480), an artificial citrus tree with sprung leaves and magnet-held oranges, a bin; ground-truth detector with noise and dropout; the shipped HarvestPoint-ACT checkpoint as the policy (--policy demonstrator: the scripted demonstrator)."
 backend: harvest_bt.drivers.sim.profile:build
 params: {}                  # the paper's k = 50, 12 Hz, 10 s attempt budget (trees/params.yaml)
 config:
@@ -9,4 +9,5 @@ config:
            depth_noise: 0.001, edge_holes: 2}
   detector: {pixel_noise: 1.0, confidence: 0.95, confidence_noise: 0.02, dropout: 0.05, min_pixels: 150}
   lost_frame_rate: 0.0
-  policy: {type: demonstrator, speed: 0.08, noise: 0.0}
+  policy: {type: act, checkpoint: "shipped:hp-act"}   # harvest_bt/models/hp-act (MODEL_CARD.md); or {type: demonstrator}
+  demonstrator: {speed: 0.08, noise: 0.0}             # the scripted demonstrator's options (collect, --policy demonstrator)
