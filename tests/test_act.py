@@ -340,3 +340,29 @@ def test_hp_act_learns_the_action_from_the_harvest_point(tmp_path):
     truth, pred = np.asarray(truth), np.asarray(pred)
     r2 = 1 - np.sum((pred - truth) ** 2) / np.sum((truth - truth.mean(0)) ** 2)
     assert r2 > 0.8, f"R² = {r2:.2f} after {report.step} steps (loss {report.final_loss:.3f})"
+
+
+@pytest.mark.parametrize("hold", [True, False])
+def test_chunk_steps_past_the_episode_end_are_trained_as_the_held_last_action(dataset, tmp_path, monkeypatch, hold):
+    """hold_after_end (the default) clears LeRobot's padding mask: the copies of the last action past
+    an episode's end (close, stand still) are targets; without it they are masked as LeRobot does.
+    The setting is saved next to the checkpoints and kept by a resume."""
+    from lerobot.policies.act.modeling_act import ACTPolicy
+
+    seen = []
+    forward = ACTPolicy.forward
+
+    def spy(self, batch):
+        seen.append(bool(batch["action_is_pad"].any()))
+        return forward(self, batch)
+
+    monkeypatch.setattr(ACTPolicy, "forward", spy)
+    out = tmp_path / "run"
+    act.train(dataset, REPO, out, steps=2, batch_size=8, save_every=2, log_every=1, progress=False,
+              hold_after_end=hold, **TINY)
+    # 30-frame episodes, 100-step chunks: every sample runs past its episode's end
+    assert seen == [not hold, not hold]
+    assert json.loads((out / act.TRAIN_SETTINGS_FILE).read_text())["hold_after_end"] is hold
+    act.train(dataset, REPO, out, steps=3, batch_size=8, save_every=3, log_every=1, progress=False,
+              resume=True, hold_after_end=not hold)
+    assert seen[-1] == (not hold)  # the run's own setting, not the argument

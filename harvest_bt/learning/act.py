@@ -432,6 +432,19 @@ def safe_stats(stats: dict, keys, min_std: float = 1e-6, min_max_keys=()) -> dic
     return out
 
 
+#: harvest-bt's own training settings next to LeRobot's checkpoints (what a resume must keep)
+TRAIN_SETTINGS_FILE = "harvest_bt_train.json"
+
+HOLD_AFTER_END_WHY = """A demonstration ends when the gripper holds the fruit, about 3 control steps
+after the close command, so every chunk's only closed-gripper targets are its last ~3 steps before
+the episode's end; LeRobot masks the steps past the end out of the loss. Under ACT's L1 loss (the
+conditional median) a 3-step event whose timing the model knows to ±2 steps is never predicted:
+trained that way, HarvestPoint-ACT kept the gripper open in every chunk (0 of 12 successes, all
+"knocked off" at 2,000 steps, the motion itself learned to ~1 cm). The teleoperator's real
+continuation of the last action is to keep the hand closed and still — exactly the copy LeRobot
+already puts there — so it is trained on instead of masked."""
+
+
 @dataclass
 class TrainReport:
     """What :func:`train` did. ``checkpoint`` is the newest ``pretrained_model`` directory (what
@@ -620,7 +633,7 @@ def _train_pipeline_config(config, dataset_root: Path, repo_id: str, out_dir: Pa
 def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: str = "hp-act",
           steps: int = 10_000, batch_size: int = 8, lr: float = 1e-4, seed: int = 0,
           save_every: int = 1_000, log_every: int = 100, resume: bool = False, progress: bool = True,
-          num_workers: int = 0, min_std: float = 1e-6, fast_chunks: bool = True,
+          num_workers: int = 0, min_std: float = 1e-6, fast_chunks: bool = True, hold_after_end: bool = True,
           **config_overrides) -> TrainReport:
     """Train an ACT policy for ``method`` on the LeRobotDataset at ``dataset_root`` (on CPU).
 
@@ -632,6 +645,10 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     the checkpoint's (``method``, ``lr`` and ``config_overrides`` are ignored then).
     ``fast_chunks`` gathers the action chunks through :class:`ChunkedFrames` (same items, no
     decoding of 100 images per sample); ``False`` uses LeRobot's dataset indexing unchanged.
+    ``hold_after_end`` (default) trains on the chunk steps past an episode's end as the episode's
+    last action held — LeRobot copies that action there and masks it out of the loss
+    (``action_is_pad``); here the mask is cleared (see :data:`HOLD_AFTER_END_WHY`). It is saved in
+    ``OUT/harvest_bt_train.json``, and a resume keeps the run's setting.
     Deterministic for a seed on CPU as far as torch is (single process data loading by default).
     """
     import torch
@@ -657,10 +674,14 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
         raise ValueError(f"steps and batch_size must be ≥ 1, got {steps} and {batch_size}")
 
     resume_dir = None
+    settings_path = out_dir / TRAIN_SETTINGS_FILE
     if resume:
         resume_dir = last_checkpoint(out_dir)
         if resume_dir is None:
             raise FileNotFoundError(f"nothing to resume: {out_dir}/checkpoints/last does not exist")
+        # runs from before this file existed masked the padding as LeRobot does
+        hold_after_end = bool(json.loads(settings_path.read_text()).get("hold_after_end", False)) \
+            if settings_path.is_file() else False
     elif last_checkpoint(out_dir) is not None:
         raise FileExistsError(f"{out_dir} already holds checkpoints: pass resume=True (--resume) or "
                               "choose another output directory")
@@ -718,6 +739,9 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     n_params = sum(p.numel() for p in policy.parameters())
     log_path = out_dir / "train_log.jsonl"
     out_dir.mkdir(parents=True, exist_ok=True)
+    if not settings_path.is_file():
+        settings_path.write_text(json.dumps({"method": method, "dataset": str(dataset_root), "seed": seed,
+                                             "batch_size": batch_size, "hold_after_end": hold_after_end}, indent=1))
 
     start_step, history, saved = step, [], []
     t0 = time.perf_counter()
@@ -731,6 +755,8 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
             for key in dataset.meta.camera_keys:
                 if key in batch and batch[key].dtype == torch.uint8:
                     batch[key] = batch[key].to(torch.float32) / 255.0
+            if hold_after_end and "action_is_pad" in batch:
+                batch["action_is_pad"] = torch.zeros_like(batch["action_is_pad"])
             batch = preprocessor(batch)
             loss, out = policy.forward(batch)
             out = out or {}  # diffusion returns (loss, None)
