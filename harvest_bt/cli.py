@@ -212,6 +212,18 @@ def cmd_train_policy(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export_policy(args: argparse.Namespace) -> int:
+    from harvest_bt.learning import act
+
+    try:
+        out = act.export_compact(args.checkpoint, args.out, dtype=args.dtype)
+    except (FileNotFoundError, ValueError) as err:
+        raise UsageError(str(err)) from err
+    size = (out / "model.safetensors").stat().st_size / 1e6
+    print(f"wrote {out} ({args.dtype} weights, {size:.1f} MB; config and processors as trained)")
+    return 0
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     from harvest_bt.learning.evaluate import evaluate, parse_methods
 
@@ -321,6 +333,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="mask the chunk steps past an episode's end out of the loss (LeRobot's default) instead of "
                         "training them as the held last action")
     p.set_defaults(func=cmd_train_policy)
+
+    p = sub.add_parser("export-policy", help="write a compact (fp16) copy of a policy checkpoint, for shipping")
+    p.add_argument("checkpoint", help="a checkpoint: pretrained_model folder, step folder or training output")
+    p.add_argument("--out", required=True, help="the folder to write (config, fp16 weights, processors)")
+    p.add_argument("--dtype", choices=("float16", "bfloat16"), default="float16")
+    p.set_defaults(func=cmd_export_policy)
 
     p = with_trees(sub.add_parser("eval", help="evaluate methods on the preset layouts (the paper's Tables I and II)"))
     p.add_argument("--methods", required=True,

@@ -316,6 +316,17 @@ def test_compact_export_loads_and_predicts_like_the_original(trained, tmp_path):
         act.export_compact(out, out)
 
 
+def test_export_policy_command(trained, tmp_path, capsys):
+    from harvest_bt.cli import main
+
+    assert main(["export-policy", str(trained.out_dir), "--out", str(tmp_path / "ship")]) == 0
+    assert "float16 weights" in capsys.readouterr().out
+    assert (tmp_path / "ship" / "config.json").is_file() and (tmp_path / "ship" / "model.safetensors").is_file()
+    assert main(["export-policy", str(tmp_path / "nothing"), "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "checkpoint not found" in err
+
+
 # --- learning (slow) ------------------------------------------------------------------------------
 
 @pytest.mark.slow
