@@ -4,6 +4,8 @@ LeRobotDataset read back with LeRobot's own loader, resumed, and rolled back aft
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -158,6 +160,15 @@ def test_collect_loads_in_lerobot_and_resumes(tmp_path):
     first = {k: v.copy() for k, v in cols.items()}
     first_image = ds[ds.num_frames - 1][IMAGE_KEY].numpy()
     del ds
+
+    # LeRobot's own viewer reads it: lerobot-dataset-viz writes an episode's Rerun recording
+    viz = Path(sys.executable).with_name("lerobot-dataset-viz")
+    done = subprocess.run([str(viz), "--repo-id", REPO_ID, "--root", str(root), "--episode-index", "1",
+                           "--save", "1", "--output-dir", str(tmp_path / "viz"), "--num-workers", "0"],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    rrd = tmp_path / "viz" / f"{REPO_ID.replace('/', '_')}_episode_1.rrd"
+    assert rrd.is_file() and rrd.stat().st_size > 10_000
 
     with pytest.raises(FileExistsError):
         collect(root, 3, seed=0, progress=False, image_shape=SHAPE, resume=False)
