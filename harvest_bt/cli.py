@@ -205,7 +205,7 @@ def cmd_train_policy(args: argparse.Namespace) -> int:
         report = act.train(Path(args.dataset), features.REPO_ID, Path(args.out), method=args.method,
                            steps=args.steps, batch_size=args.batch_size, seed=args.seed,
                            save_every=args.save_every, resume=args.resume, progress=True,
-                           hold_after_end=not args.mask_padding)
+                           hold_after_end=not args.mask_padding, lr=args.lr)
     except (FileExistsError, FileNotFoundError, ValueError) as err:
         raise UsageError(str(err)) from err
     print(report.summary())
@@ -329,6 +329,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="output directory (LeRobot checkpoint layout)")
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
+    p.add_argument("--lr", type=float, default=None,
+                   help="learning rate (default 1e-4 for ACT); with --resume: the rate from the checkpoint on")
     p.add_argument("--mask-padding", action="store_true",
                    help="mask the chunk steps past an episode's end out of the loss (LeRobot's default) instead of "
                         "training them as the held last action")

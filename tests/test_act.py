@@ -377,3 +377,17 @@ def test_chunk_steps_past_the_episode_end_are_trained_as_the_held_last_action(da
     act.train(dataset, REPO, out, steps=3, batch_size=8, save_every=3, log_every=1, progress=False,
               resume=True, hold_after_end=not hold)
     assert seen[-1] == (not hold)  # the run's own setting, not the argument
+
+
+def test_a_resume_with_a_learning_rate_anneals_from_there(dataset, tmp_path):
+    out = tmp_path / "run"
+    act.train(dataset, REPO, out, steps=2, batch_size=8, save_every=2, log_every=1, progress=False, **TINY)
+    act.train(dataset, REPO, out, steps=4, batch_size=8, save_every=2, log_every=1, progress=False,
+              resume=True, lr=1e-5)
+    act.train(dataset, REPO, out, steps=5, batch_size=8, save_every=5, log_every=1, progress=False, resume=True)
+    groups = json.loads((out / "checkpoints/last/training_state/optimizer_param_groups.json").read_text())
+    assert {g["lr"] for g in groups} == {1e-5}  # kept by a later resume without lr
+    schedule = json.loads((out / act.TRAIN_SETTINGS_FILE).read_text())["lr_schedule"]
+    assert schedule == [{"from_step": 0, "lr": [1e-4]}, {"from_step": 2, "lr": [1e-5]}]
+    with pytest.raises(ValueError, match="lr must be"):
+        act.train(dataset, REPO, out, steps=6, progress=False, resume=True, lr=0.0)

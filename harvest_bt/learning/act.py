@@ -631,7 +631,7 @@ def _train_pipeline_config(config, dataset_root: Path, repo_id: str, out_dir: Pa
 
 
 def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: str = "hp-act",
-          steps: int = 10_000, batch_size: int = 8, lr: float = 1e-4, seed: int = 0,
+          steps: int = 10_000, batch_size: int = 8, lr: float | None = None, seed: int = 0,
           save_every: int = 1_000, log_every: int = 100, resume: bool = False, progress: bool = True,
           num_workers: int = 0, min_std: float = 1e-6, fast_chunks: bool = True, hold_after_end: bool = True,
           **config_overrides) -> TrainReport:
@@ -642,7 +642,11 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     report. ``resume=True`` continues from ``OUT/checkpoints/last``: weights, processors, optimizer
     state, RNG state, step count and the sampler's position are restored, so a run resumed at step 10
     and taken to 20 makes the same updates as one run straight to 20. The config of a resumed run is
-    the checkpoint's (``method``, ``lr`` and ``config_overrides`` are ignored then).
+    the checkpoint's (``method`` and ``config_overrides`` are ignored then); ``lr`` (default 1e-4,
+    the policy preset's for diffusion) given to a resume sets the learning rate of every parameter
+    group from there on — a step schedule, e.g. 1e-4 to step 7000 then 1e-5 (annealing: ACT's
+    checkpoints at a constant 1e-4 scatter widely in closed-loop success) — recorded in
+    ``OUT/harvest_bt_train.json`` as ``lr_schedule``.
     ``fast_chunks`` gathers the action chunks through :class:`ChunkedFrames` (same items, no
     decoding of 100 images per sample); ``False`` uses LeRobot's dataset indexing unchanged.
     ``hold_after_end`` (default) trains on the chunk steps past an episode's end as the episode's
@@ -697,6 +701,7 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
         config = make_config(method, meta, chunk_size=config_overrides.pop("chunk_size", None),
                              n_action_steps=config_overrides.pop("n_action_steps", None), device="cpu",
                              lr=lr, **config_overrides)
+        lr = None  # the config has it
     cfg = _train_pipeline_config(config, dataset_root, repo_id, out_dir, steps, batch_size, seed,
                                  save_every, log_every, num_workers)
     dataset = open_dataset(repo_id, dataset_root, config, fast_chunks=fast_chunks)
@@ -719,6 +724,11 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     step = 0
     if resume_dir is not None:
         step, optimizer, lr_scheduler = load_training_state(resume_dir, optimizer, lr_scheduler)
+        if lr is not None:
+            if lr <= 0:
+                raise ValueError(f"lr must be > 0, got {lr}")
+            for group in optimizer.param_groups:
+                group["lr"] = float(lr)
         if step >= steps:
             log.info("checkpoint is at step %d ≥ %d: nothing to train", step, steps)
 
@@ -739,9 +749,14 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     n_params = sum(p.numel() for p in policy.parameters())
     log_path = out_dir / "train_log.jsonl"
     out_dir.mkdir(parents=True, exist_ok=True)
-    if not settings_path.is_file():
-        settings_path.write_text(json.dumps({"method": method, "dataset": str(dataset_root), "seed": seed,
-                                             "batch_size": batch_size, "hold_after_end": hold_after_end}, indent=1))
+    settings = json.loads(settings_path.read_text()) if settings_path.is_file() else {
+        "method": method, "dataset": str(dataset_root), "seed": seed, "batch_size": batch_size,
+        "hold_after_end": hold_after_end}
+    schedule = settings.setdefault("lr_schedule", [])
+    current = sorted({float(g["lr"]) for g in optimizer.param_groups})
+    if not schedule or schedule[-1]["lr"] != current:
+        schedule.append({"from_step": step, "lr": current})
+    settings_path.write_text(json.dumps(settings, indent=1))
 
     start_step, history, saved = step, [], []
     t0 = time.perf_counter()
