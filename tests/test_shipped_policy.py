@@ -55,3 +55,22 @@ def test_the_sim_profile_runs_it_by_default_and_names_what_is_missing():
     assert profile.config["policy"] == {"type": "act", "checkpoint": "shipped:hp-act"}
     with pytest.raises(FileNotFoundError, match="no shipped checkpoint 'nonesuch' \\(shipped: .*hp-act"):
         LeRobotPolicy.from_checkpoint("shipped:nonesuch")
+
+
+@pytest.mark.slow
+def test_the_main_job_harvests_with_the_shipped_policy(library, tmp_path):
+    """`harvest-bt run harvest` as the README runs it, on the sparse preset: the shipped
+    HarvestPoint-ACT drives every attempt, the run ends without a fault, most fruits reach the bin
+    (the evaluation's figures are in the README; this is a floor, not the figure)."""
+    from harvest_bt.run import run_tree
+
+    profile = load_profile("sim")
+    profile.config["layout"] = "sparse"
+    drivers = profile.build()
+    assert isinstance(drivers.policy, LeRobotPolicy) and drivers.policy.method == "hp-act"
+    report = run_tree(library, "harvest", drivers, out_dir=tmp_path)
+    assert report.error is None, report.error
+    successes = sum(a["success"] for a in report.attempts)
+    assert len(report.attempts) >= 5 and successes >= 3, report.attempts
+    assert sorted(drivers.extras["world"].fruits_in_bin()) == sorted(
+        a["fruit_id"] for a in report.attempts if a["success"])
