@@ -133,6 +133,9 @@ def test_formatting_and_parsing():
     assert ev.fmt_s(21.54) == "21.5" and ev.fmt_s(None) == "—"
     assert ev.parse_methods("hp-act=runs/train-hp-act, act-rgb=runs/a,demonstrator") == {
         "hp-act": "runs/train-hp-act", "act-rgb": "runs/a", "demonstrator": None}
+    # a bare name: the shipped checkpoint of that name (or a folder of that name when there is one)
+    assert ev.parse_methods("hp-act,act-rgb") == {"hp-act": "shipped:hp-act", "act-rgb": "shipped:act-rgb"}
+    assert ev.policy_config("shipped:hp-act") == {"type": "act", "checkpoint": "shipped:hp-act"}
     with pytest.raises(ValueError):
         ev.parse_methods("a=x,a=y")
     with pytest.raises(ValueError):
