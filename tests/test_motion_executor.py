@@ -403,3 +403,25 @@ def test_resyncs_after_the_arm_was_moved_elsewhere(rig, model):
     assert_within_limits(np.vstack([teleported, arm.commands[n:]]), limits)  # started from where the arm is
     expected = kin.fk(teleported)[:3, 3] + [0.0, 0.0, 0.005]
     np.testing.assert_allclose(executor.target_pose[:3, 3], expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("fault", ["never reached", "ruckig error"])
+def test_a_move_that_never_settles_fails_and_stops_the_arm(rig, model, monkeypatch, fault):
+    """A smoother that never reports its target reached (or reports a Ruckig error) must not hang the
+    tick: the move fails with the reason within MAX_SETTLE_S of run clock, the arm is stopped."""
+    from harvest_bt.motion.smoothing import JointSmoother
+
+    executor, arm, _ = rig()
+    T0 = executor.ee_pose()
+    goal = T0.copy()
+    goal[:3, 3] -= 0.05 * T0[:3, 2]
+    monkeypatch.setattr(JointSmoother, "reached", property(lambda self: False))
+    if fault == "ruckig error":
+        monkeypatch.setattr(JointSmoother, "failed", property(lambda self: "ErrorSynchronizationCalculation"))
+    n_before = len(arm.commands)
+    status, states = run_move(executor, goal)
+    assert status.failed and "arm stopped" in status.reason
+    assert ("did not settle" if fault == "never reached" else "ErrorSynchronizationCalculation") in status.reason
+    periods = (len(arm.commands) - n_before) / executor.servo_steps
+    assert periods <= executor.MAX_SETTLE_S * executor.control_rate + 20
+    assert arm.stops >= 1

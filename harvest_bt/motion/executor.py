@@ -252,10 +252,20 @@ class CartesianExecutor:
         self._q_target = q_target
         self._period_of_setpoints()
 
-    def _settle(self) -> None:
-        """Stream whole control periods until the smoother reports its target (or rest) reached."""
-        while not self._smoother.reached:
+    #: the longest a move may take to settle on its last target (s): past it the arm is braked
+    MAX_SETTLE_S = 5.0
+
+    def _settle(self) -> str | None:
+        """Stream whole control periods until the smoother reports its target (or rest) reached;
+        the reason, when it is not reached within :data:`MAX_SETTLE_S` or Ruckig fails (an endless
+        stream of setpoints that never arrive would otherwise hang the tick)."""
+        for _ in range(int(math.ceil(self.MAX_SETTLE_S * self.control_rate))):
+            if self._smoother.reached:
+                return None
+            if self._smoother.failed:
+                return f"trajectory generation failed ({self._smoother.failed})"
             self._period_of_setpoints()
+        return None if self._smoother.reached else f"the arm did not settle within {self.MAX_SETTLE_S:g} s"
 
     # -- Motion protocol ---------------------------------------------------------------------------------
 
@@ -360,6 +370,9 @@ class CartesianExecutor:
         """One control period of the current move: RUNNING, DONE once settled at the goal."""
         if self._joint_goal is not None:
             self._period_of_setpoints()
+            if self._smoother.failed:
+                self._joint_goal = None
+                return self._unsettled(f"trajectory generation failed ({self._smoother.failed})")
             if not self._smoother.reached:
                 return RUNNING
             self._joint_goal = None
@@ -372,8 +385,15 @@ class CartesianExecutor:
         self._ref = waypoint.T
         if self._plan:
             return RUNNING
-        self._settle()
-        return DONE
+        reason = self._settle()
+        return DONE if reason is None else self._unsettled(reason)
+
+    def _unsettled(self, reason: str) -> MotionStatus:
+        """Brake to rest where the arm is and fail the move with ``reason``."""
+        self._smoother.reset(self.last_command)
+        self._rest_here()
+        self.arm.stop()
+        return MotionStatus("failed", f"move failed: {reason}; arm stopped")
 
     def hold(self) -> MotionStatus:
         """Keep the arm at the commanded target for one control period (time passes; observers are told).
@@ -397,6 +417,6 @@ class CartesianExecutor:
         if self.last_command is not None:
             if not self._smoother.at_rest:
                 self._smoother.brake()
-                self._settle()
+                self._settle()  # bounded: the arm is stopped below whatever it reports
             self._rest_here()
         self.arm.stop()

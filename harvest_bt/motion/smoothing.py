@@ -142,6 +142,13 @@ class JointSmoother:
         return self._result == ruckig.Result.Finished
 
     @property
+    def failed(self) -> str | None:
+        """Ruckig's error of the last step (it then holds the state: the target is never reached), else None."""
+        if self._result in (ruckig.Result.Working, ruckig.Result.Finished):
+            return None
+        return str(self._result).rsplit(".", 1)[-1]
+
+    @property
     def at_rest(self) -> bool:
         """Velocity and acceleration are (numerically) zero."""
         return bool(np.all(np.abs(self._qd) < 1e-6) and np.all(np.abs(self._qdd) < 1e-6))
