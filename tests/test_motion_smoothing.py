@@ -135,3 +135,23 @@ def test_random_retargets_never_fail_or_exceed_limits(limits):
                                 min_duration=1 / 12 if r < 0.6 else None)
         q.extend(run(smoother, int(rng.integers(1, 15))))
     assert_within_limits(np.array(q), limits)
+
+
+def test_a_paced_target_reached_up_to_round_off_is_finished(limits):
+    """The state met in a sim retract: at the target up to 1e-14 rad, "moving" at 8e-14 rad/s with
+    1.9e-11 rad/s², the target paced with a minimum duration of one control period. step() flushes
+    the round-off; that must finish the move, not make Ruckig plan a fresh paced trajectory at every
+    step (a livelock that never reports the target reached)."""
+    q = np.array([0.1741, -0.0209, 2.1027, 0.3624, -0.5396, -0.3018])
+    smoother = JointSmoother(limits, DT)
+    smoother.reset(q)
+    smoother._input.current_velocity = np.array([0, 0, 7.93e-14, 0, 0, 0])
+    smoother._input.current_acceleration = np.array([0, 0, 1.9e-11, 0, 0, 0])
+    smoother.set_target(q + np.array([-2.3e-14, -2.3e-14, 4.1e-14, 2.3e-14, 0, 0]), np.zeros(6), np.zeros(6),
+                        min_duration=10 * DT)
+    steps = 0
+    while not smoother.reached and steps < 100:
+        smoother.step()
+        steps += 1
+    assert smoother.reached and smoother.failed is None and steps <= 12
+    assert np.allclose(smoother.position, q, atol=1e-9)

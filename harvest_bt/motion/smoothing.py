@@ -118,6 +118,10 @@ class JointSmoother:
             state = np.asarray(getattr(inp, name))
             if np.any(state) and np.all(np.abs(state) < 1e-9):
                 setattr(inp, name, self._zero)
+                # at the target, a changed input makes Ruckig plan anew, and with a minimum duration
+                # that plan is never finished when round-off is flushed at every step (a livelock)
+                if np.all(np.abs(np.asarray(inp.target_position) - np.asarray(inp.current_position)) < 1e-9):
+                    inp.minimum_duration = None
         self._result = self._ruckig.update(inp, out)
         out.pass_to_input(self._input)
         q = np.array(out.new_position)
