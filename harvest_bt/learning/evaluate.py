@@ -4,8 +4,8 @@
 layouts of the sim profile in turn (``sparse``, ``moderate``, ``dense``, ``clustered``: 25 fruits,
 never used for demonstrations). ``seed`` varies the layouts reproducibly: seed 0 is the four presets
 themselves, seed n ≥ 1 their variant n (:func:`~harvest_bt.drivers.sim.layouts.preset_variant`: each
-preset's fruit count, leaf density and clustering with another generator seed, salted so that it is
-neither a preset's nor a demonstration's), and it seeds the sensor and detector noise. On each layout the tree runs the loop of Algorithm 1 until the
+preset's fruit count, leaf density and clustering with another generator seed, never a preset's and
+salted apart from the demonstrations' seeds), and it seeds the sensor and detector noise. On each layout the tree runs the loop of Algorithm 1 until the
 candidate set is empty (or the method has ``cases`` attempts: the episode gets ``max_attempts`` = the
 attempts still needed). One attempt is one case; the 10 s attempt budget is the tree's
 ``attempt_budget``. When a round over the presets gives fewer than ``cases`` attempts, the presets
