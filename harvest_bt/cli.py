@@ -205,7 +205,8 @@ def cmd_train_policy(args: argparse.Namespace) -> int:
         report = act.train(Path(args.dataset), features.REPO_ID, Path(args.out), method=args.method,
                            steps=args.steps, batch_size=args.batch_size, seed=args.seed,
                            save_every=args.save_every, resume=args.resume, progress=True,
-                           hold_after_end=not args.mask_padding, lr=args.lr)
+                           hold_after_end=not args.mask_padding, lr=args.lr,
+                           action_frame=args.action_frame)
     except (FileExistsError, FileNotFoundError, ValueError) as err:
         raise UsageError(str(err)) from err
     print(report.summary())
@@ -334,6 +335,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mask-padding", action="store_true",
                    help="mask the chunk steps past an episode's end out of the loss (LeRobot's default) instead of "
                         "training them as the held last action")
+    p.add_argument("--action-frame", choices=("chunk", "step"), default="chunk",
+                   help="learn each chunk entry relative to the pose at the query (chunk, default) or to "
+                        "the step before (step: the per-step actions as recorded); a resume keeps the run's")
     p.set_defaults(func=cmd_train_policy)
 
     p = sub.add_parser("export-policy", help="write a compact (fp16) copy of a policy checkpoint, for shipping")

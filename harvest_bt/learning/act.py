@@ -84,6 +84,8 @@ from typing import Any
 import numpy as np
 
 # The dataset schema (DESIGN §8) and the one downscale shared by the recorder and the policy driver.
+from .action_frames import (DEFAULT_ACTION_FRAME, check_action_frame, chunk_targets, episode_poses,
+                            write_policy_meta)
 from .features import ACTION_KEY, ENV_KEY, IMAGE_KEY, MASK_KEY, STATE_KEY, downscale
 
 log = logging.getLogger(__name__)
@@ -536,10 +538,17 @@ class ChunkedFrames:
     a batch of 8); here only the current frame's image is decoded. ``base`` is the dataset opened
     without ``delta_timestamps``; ``delta_indices`` maps keys to frame offsets
     (``{"action": config.action_delta_indices}``).
+
+    ``action_frame="chunk"`` gives the action chunk in the chunk frame
+    (:func:`~.action_frames.chunk_targets`: every entry relative to the commanded pose at the frame,
+    held past the episode's end) instead of the recorded per-step displacements; its normalisation
+    statistics are :meth:`action_target_stats`.
     """
 
-    def __init__(self, base, delta_indices: dict[str, list[int]]) -> None:
+    def __init__(self, base, delta_indices: dict[str, list[int]], action_frame: str = "step") -> None:
         import torch
+
+        self.action_frame = check_action_frame(action_frame)
 
         self.base, self.meta = base, base.meta
         self.episodes, self.absolute_to_relative_idx = base.episodes, base.absolute_to_relative_idx
@@ -556,9 +565,45 @@ class ChunkedFrames:
             self._to_relative = lookup
         else:
             self._to_relative = None
+        self._poses = {}
+        if self.action_frame == "chunk" and ACTION_KEY in self.delta_indices:
+            actions = self._columns[ACTION_KEY]
+            for ep, (start, end) in self._bounds.items():
+                rows = torch.arange(start, end)
+                if self._to_relative is not None:
+                    rows = self._to_relative[rows]
+                    if bool((rows < 0).any()):
+                        continue  # an episode outside the selected subset
+                steps = actions[rows].numpy()
+                self._poses[ep] = (*episode_poses(steps), steps[:, 6])
 
     def __len__(self) -> int:
         return len(self.base)
+
+    def _chunk_frame_actions(self, ep: int, t: int):
+        """The chunk-frame action targets for episode step ``t`` (float32 tensor H×7)."""
+        import torch
+
+        positions, rotations, gripper = self._poses[ep]
+        offsets = self.delta_indices[ACTION_KEY].numpy()
+        return torch.from_numpy(chunk_targets(positions, rotations, gripper, t, offsets).astype(np.float32))
+
+    def action_target_stats(self) -> dict[str, np.ndarray]:
+        """Mean, std, min, max of the chunk-frame action targets over every frame and chunk entry."""
+        offsets = self.delta_indices[ACTION_KEY].numpy()
+        total, total_sq, count = np.zeros(7), np.zeros(7), 0
+        lo, hi = np.full(7, np.inf), np.full(7, -np.inf)
+        for positions, rotations, gripper in self._poses.values():
+            for t in range(len(gripper)):
+                c = chunk_targets(positions, rotations, gripper, t, offsets)
+                total += c.sum(0)
+                total_sq += (c * c).sum(0)
+                count += len(c)
+                lo, hi = np.minimum(lo, c.min(0)), np.maximum(hi, c.max(0))
+        mean = total / count
+        std = np.sqrt(np.maximum(total_sq / count - mean * mean, 0.0))
+        return {"mean": mean.astype(np.float32), "std": std.astype(np.float32), "min": lo.astype(np.float32),
+                "max": hi.astype(np.float32), "count": np.array([count])}
 
     def __getitem__(self, idx):
         item = self.base[idx]
@@ -569,12 +614,15 @@ class ChunkedFrames:
             rows = wanted.clamp(start, end - 1)
             if self._to_relative is not None:
                 rows = self._to_relative[rows]
-            item[key] = self._columns[key][rows]
+            if key == ACTION_KEY and self._poses:
+                item[key] = self._chunk_frame_actions(ep, abs_idx - start)
+            else:
+                item[key] = self._columns[key][rows]
             item[f"{key}_is_pad"] = (wanted < start) | (wanted >= end)
         return item
 
 
-def open_dataset(repo_id: str, root: str | Path, config, fast_chunks: bool = True):
+def open_dataset(repo_id: str, root: str | Path, config, fast_chunks: bool = True, action_frame: str = "step"):
     """The training dataset for ``config``: LeRobot's ``make_dataset`` semantics (``delta_timestamps``
     from the config's delta indices, dataset statistics rather than ImageNet's), returned as a
     :class:`ChunkedFrames` view when ``fast_chunks``, else LeRobot's ``LeRobotDataset`` as is."""
@@ -591,11 +639,14 @@ def open_dataset(repo_id: str, root: str | Path, config, fast_chunks: bool = Tru
         delta_timestamps = {k: v for k, v in delta_timestamps.items()
                             if k == ACTION_KEY or (k in (config.input_features or {})
                                                    and k not in meta.camera_keys)}
+    if check_action_frame(action_frame) != "step" and not (fast_chunks and delta_timestamps):
+        raise ValueError(f"action_frame {action_frame!r} needs the chunked dataset view (fast_chunks=True)")
     if not fast_chunks or not delta_timestamps:
         return LeRobotDataset(repo_id, root=root, delta_timestamps=delta_timestamps, return_uint8=True)
     base = LeRobotDataset(repo_id, root=root, return_uint8=True)
     fps = meta.fps
-    return ChunkedFrames(base, {k: [round(t * fps) for t in ts] for k, ts in delta_timestamps.items()})
+    return ChunkedFrames(base, {k: [round(t * fps) for t in ts] for k, ts in delta_timestamps.items()},
+                         action_frame=action_frame)
 
 
 def _set_seed(seed: int) -> None:
@@ -634,7 +685,7 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
           steps: int = 10_000, batch_size: int = 8, lr: float | None = None, seed: int = 0,
           save_every: int = 1_000, log_every: int = 100, resume: bool = False, progress: bool = True,
           num_workers: int = 0, min_std: float = 1e-6, fast_chunks: bool = True, hold_after_end: bool = True,
-          **config_overrides) -> TrainReport:
+          action_frame: str = DEFAULT_ACTION_FRAME, **config_overrides) -> TrainReport:
     """Train an ACT policy for ``method`` on the LeRobotDataset at ``dataset_root`` (on CPU).
 
     Checkpoints (LeRobot layout, see the module doc) every ``save_every`` steps and after the last;
@@ -653,6 +704,10 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     last action held — LeRobot copies that action there and masks it out of the loss
     (``action_is_pad``); here the mask is cleared (see :data:`HOLD_AFTER_END_WHY`). It is saved in
     ``OUT/harvest_bt_train.json``, and a resume keeps the run's setting.
+    ``action_frame`` (:mod:`.action_frames`): "chunk" (default) learns every chunk entry relative to
+    the commanded pose at the query, "step" the recorded per-step displacements; saved in
+    ``harvest_bt_train.json`` (a resume keeps it) and with every checkpoint
+    (:data:`~.action_frames.POLICY_META_FILE`), where the policy driver reads it.
     Deterministic for a seed on CPU as far as torch is (single process data loading by default).
     """
     import torch
@@ -683,12 +738,14 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
         resume_dir = last_checkpoint(out_dir)
         if resume_dir is None:
             raise FileNotFoundError(f"nothing to resume: {out_dir}/checkpoints/last does not exist")
-        # runs from before this file existed masked the padding as LeRobot does
-        hold_after_end = bool(json.loads(settings_path.read_text()).get("hold_after_end", False)) \
-            if settings_path.is_file() else False
+        # runs from before this file existed masked the padding as LeRobot does, per-step actions
+        previous = json.loads(settings_path.read_text()) if settings_path.is_file() else {}
+        hold_after_end = bool(previous.get("hold_after_end", False))
+        action_frame = previous.get("action_frame", "step")
     elif last_checkpoint(out_dir) is not None:
         raise FileExistsError(f"{out_dir} already holds checkpoints: pass resume=True (--resume) or "
                               "choose another output directory")
+    check_action_frame(action_frame)
 
     _set_seed(seed)
     meta = LeRobotDatasetMetadata(repo_id, root=dataset_root)
@@ -704,7 +761,7 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
         lr = None  # the config has it
     cfg = _train_pipeline_config(config, dataset_root, repo_id, out_dir, steps, batch_size, seed,
                                  save_every, log_every, num_workers)
-    dataset = open_dataset(repo_id, dataset_root, config, fast_chunks=fast_chunks)
+    dataset = open_dataset(repo_id, dataset_root, config, fast_chunks=fast_chunks, action_frame=action_frame)
 
     policy = make_policy(cfg=config, ds_meta=dataset.meta)  # loads the weights when resuming
     if resume_dir is not None:
@@ -717,7 +774,10 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
         features = {**config.input_features, **config.output_features}
         min_max = {k for k, f in features.items()
                    if config.normalization_mapping.get(f.type.value) is NormalizationMode.MIN_MAX}
-        stats = safe_stats(dataset.meta.stats, set(features), min_std=min_std, min_max_keys=min_max)
+        stats = dict(dataset.meta.stats)
+        if action_frame == "chunk":
+            stats[ACTION_KEY] = dataset.action_target_stats()
+        stats = safe_stats(stats, set(features), min_std=min_std, min_max_keys=min_max)
         preprocessor, postprocessor = make_pre_post_processors(config, dataset_stats=stats)
 
     optimizer, lr_scheduler = _make_optimizer(cfg, policy)
@@ -751,7 +811,7 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     out_dir.mkdir(parents=True, exist_ok=True)
     settings = json.loads(settings_path.read_text()) if settings_path.is_file() else {
         "method": method, "dataset": str(dataset_root), "seed": seed, "batch_size": batch_size,
-        "hold_after_end": hold_after_end}
+        "hold_after_end": hold_after_end, "action_frame": action_frame}
     schedule = settings.setdefault("lr_schedule", [])
     current = sorted({float(g["lr"]) for g in optimizer.param_groups})
     if not schedule or schedule[-1]["lr"] != current:
@@ -802,6 +862,7 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
                 save_checkpoint(checkpoint_dir=ckpt, step=step, cfg=cfg, policy=policy, optimizer=optimizer,
                                 scheduler=lr_scheduler, preprocessor=preprocessor,
                                 postprocessor=postprocessor, num_processes=1, batch_size=batch_size)
+                write_policy_meta(ckpt / PRETRAINED_MODEL_DIR, action_frame)
                 update_last_checkpoint(ckpt)
                 saved.append(ckpt)
                 policy.train()

@@ -7,7 +7,9 @@ processors saved with it (``make_pre_post_processors(config, pretrained_path=...
 to the policy input with the same ``downscale`` the dataset side uses, normalises through the saved
 preprocessor, asks the model for its whole chunk (``predict_action_chunk``: the tree executes the
 first k itself, so LeRobot's ``select_action`` queue is not used), unnormalises and returns H×7
-float64 actions in the project's convention (DESIGN §3).
+float64 actions in the project's convention (DESIGN §3): per-step displacements, converted from
+the chunk frame when the checkpoint's ``harvest_bt_policy.json`` says it predicts in that frame
+(:mod:`.action_frames`).
 
 Measured on this machine's CPU (2 shared cores), 96×128 input, the default model of
 :mod:`harvest_bt.learning.act`: ~20–30 ms per chunk, downscaling and processors included.
@@ -29,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .action_frames import check_action_frame, read_action_frame, steps_from_chunk
 from .act import ENV_KEY, IMAGE_KEY, MASK_KEY, STATE_KEY, downscale, method_of, resolve_pretrained_dir
 
 #: Policy types (``config.type``) this driver can run, with their LeRobot names in ``name``.
@@ -48,7 +51,7 @@ class LeRobotPolicy:
     """
 
     def __init__(self, policy, preprocessor, postprocessor, checkpoint: Path, device: str = "cpu",
-                 seed: int = 0) -> None:
+                 seed: int = 0, action_frame: str = "step") -> None:
         import torch
 
         self._torch = torch
@@ -63,6 +66,7 @@ class LeRobotPolicy:
         # the number of actions predict returns: ACT its chunk_size, diffusion its n_action_steps
         self.chunk_size = int(config.n_action_steps if self.policy_type == "diffusion" else config.chunk_size)
         self.seed = int(seed)
+        self.action_frame = check_action_frame(action_frame)
         self._generator = torch.Generator(device="cpu").manual_seed(self.seed)
         self.uses_env_state = ENV_KEY in config.input_features
         self.uses_masks = MASK_KEY in config.input_features
@@ -99,7 +103,8 @@ class LeRobotPolicy:
         preprocessor, postprocessor = make_pre_post_processors(
             config, pretrained_path=str(pretrained),
             preprocessor_overrides={"device_processor": {"device": device}})
-        return cls(policy, preprocessor, postprocessor, pretrained, device=device, seed=seed)
+        return cls(policy, preprocessor, postprocessor, pretrained, device=device, seed=seed,
+                   action_frame=read_action_frame(pretrained))
 
     def reset(self) -> None:
         """Forget any state between attempts (the policy's queues; stateful processor steps; the
@@ -140,7 +145,8 @@ class LeRobotPolicy:
 
     def predict(self, rgb: np.ndarray, x_t: np.ndarray, e_t: np.ndarray,
                 masks: np.ndarray | None = None) -> np.ndarray:
-        """The chunk of H actions (H×7 float64, DESIGN §3) for one observation."""
+        """The chunk of H actions (H×7 float64, per-step displacements, DESIGN §3) for one observation;
+        a chunk-frame policy's prediction is turned into them (:func:`~.action_frames.steps_from_chunk`)."""
         torch = self._torch
         batch = self.observation(rgb, x_t, e_t, masks)
         with torch.inference_mode():
@@ -150,7 +156,8 @@ class LeRobotPolicy:
             else:
                 actions = self.policy.predict_action_chunk(batch)  # (1, H, 7), normalised
             actions = self.postprocessor(actions)
-        return np.asarray(actions[0].detach().cpu().numpy(), dtype=np.float64)
+        chunk = np.asarray(actions[0].detach().cpu().numpy(), dtype=np.float64)
+        return steps_from_chunk(chunk) if self.action_frame == "chunk" else chunk
 
 
     def _diffusion_chunk(self, batch: dict):
