@@ -140,6 +140,19 @@ def test_preset_variants_are_reproducible_layouts_of_the_same_kind():
         preset_variant("jungle", 1)
 
 
+def test_the_sim_profile_takes_a_variant_of_a_preset_only():
+    from harvest_bt.drivers.sim.layouts import preset_variant
+    from harvest_bt.drivers.sim.profile import select_layout
+
+    assert select_layout({"layout": "dense", "layout_variant": 2}, seed=5) == preset_variant("dense", 2)
+    assert select_layout({"layout_variant": 0}, seed=5) == select_layout({}, seed=5)  # generated from the seed
+    with pytest.raises(ValueError, match="layout_variant 3 needs a preset layout") as err:
+        select_layout({"layout_variant": 3}, seed=5)
+    assert "\n" not in str(err.value)
+    with pytest.raises(ValueError, match="integer ≥ 0"):
+        select_layout({"layout": "dense", "layout_variant": "two"}, seed=5)
+
+
 def test_presets_are_listed_and_documented():
     names = list_layouts()
     assert names == ["sparse", "moderate", "dense", "clustered"]

@@ -46,6 +46,10 @@ def select_layout(config: dict[str, Any], seed: int | None):
     profile names none."""
     name = config.get("layout")
     if name is None:
+        if config.get("layout_variant", 0) not in (0, None):
+            raise ValueError(f"sim profile: layout_variant {config['layout_variant']!r} needs a preset layout "
+                             f"(layout: one of {', '.join(list_layouts())}); without one the layout is "
+                             "generated from the seed")
         return generate_layout(0 if seed is None else seed)
     if name not in list_layouts():
         raise ValueError(f"sim profile: unknown layout {name!r} (presets: {', '.join(list_layouts())})")
