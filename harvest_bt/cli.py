@@ -226,11 +226,13 @@ def cmd_export_policy(args: argparse.Namespace) -> int:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from harvest_bt.learning.evaluate import evaluate, parse_methods
+    from harvest_bt.learning.evaluate import evaluate, parse_methods, parse_seeds
 
     try:
         methods = parse_methods(args.methods)
-        report = evaluate(methods, Path(args.out), cases=args.cases, seed=args.seed, tree=args.tree,
+        seeds = parse_seeds(args.seed)
+        report = evaluate(methods, Path(args.out), cases=args.cases, seed=seeds[0] if len(seeds) == 1 else seeds,
+                          tree=args.tree,
                           progress=True, trees=args.trees)
     except (FileNotFoundError, ValueError) as err:
         raise UsageError(str(err)) from err
@@ -350,9 +352,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--methods", required=True,
                    help="name=CHECKPOINT,... (an ACT checkpoint per method); 'demonstrator' = the scripted demonstrator")
     p.add_argument("--cases", type=int, default=25, help="attempts per method")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", default="0",
                    help="varies the layouts and the sensor/detector noise reproducibly (0: the four presets "
-                        "themselves; n: variant n of each preset)")
+                        "themselves; n: variant n of each preset); several (0,2,6-8) pool their layouts")
     p.add_argument("--tree", default="harvest")
     p.add_argument("--out", default="runs/eval")
     p.set_defaults(func=cmd_eval)

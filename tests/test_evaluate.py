@@ -149,3 +149,26 @@ def test_plan_is_reproducible_and_rounds_differ():
     seeds = {p["round"]: p["noise_seed"] for p in plan}
     assert seeds[0] == 7 and len(set(seeds.values())) == 3
     assert {p["variant"] for p in plan} == {7} and {p["variant"] for p in ev.episode_plan(0, 2)} == {0}
+
+
+def test_several_seeds_pool_their_layouts_round_by_round():
+    plan = ev.episode_plan([0, 2, 5], max_rounds=2)
+    assert len(plan) == 24
+    assert [p["variant"] for p in plan[:12]] == [0] * 4 + [2] * 4 + [5] * 4  # round 0: every seed's layouts
+    assert [p["layout"] for p in plan[4:8]] == list(ev.EVAL_LAYOUTS)
+    assert {p["round"] for p in plan[12:]} == {1}
+    assert plan[:4] == ev.episode_plan(0, max_rounds=1)                       # seed 0 alone: the presets
+    assert plan[4]["noise_seed"] == 2 and plan[12]["noise_seed"] == ev.round_seed(0, 1)
+    assert ev.parse_seeds("0") == [0] and ev.parse_seeds("0,2,6-8") == [0, 2, 6, 7, 8]
+    assert ev.seed_text([0, 2]) == "0,2" and ev.seed_text(3) == "3"
+    for bad, msg in (("x", "is not a seed"), ("3-1", "empty"), ("1,1", "repeats"), ("1,", "is not a seed")):
+        with pytest.raises(ValueError, match=msg):
+            ev.parse_seeds(bad)
+
+
+def test_eval_command_refuses_a_bad_seed_in_one_line(tmp_path, capsys):
+    from harvest_bt.cli import main
+
+    assert main(["eval", "--methods", "demonstrator", "--seed", "1-x", "--out", str(tmp_path / "e")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "'1-x' is not a seed" in err

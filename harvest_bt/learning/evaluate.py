@@ -5,7 +5,11 @@ layouts of the sim profile in turn (``sparse``, ``moderate``, ``dense``, ``clust
 never used for demonstrations). ``seed`` varies the layouts reproducibly: seed 0 is the four presets
 themselves, seed n ≥ 1 their variant n (:func:`~harvest_bt.drivers.sim.layouts.preset_variant`: each
 preset's fruit count, leaf density and clustering with another generator seed, never a preset's and
-salted apart from the demonstrations' seeds), and it seeds the sensor and detector noise. On each layout the tree runs the loop of Algorithm 1 until the
+salted apart from the demonstrations' seeds), and it seeds the sensor and detector noise. Several
+seeds (``seed=[0, 2, 6]``, CLI ``--seed 0,2,6-8``) pool their layouts: each round runs the four
+layouts of every seed in turn, so a larger ``cases`` spreads over more fruit (Table II's rare heavily
+occluded bin gets cases from every variant) instead of re-running the same four layouts with new
+noise. On each layout the tree runs the loop of Algorithm 1 until the
 candidate set is empty (or the method has ``cases`` attempts: the episode gets ``max_attempts`` = the
 attempts still needed). One attempt is one case; the 10 s attempt budget is the tree's
 ``attempt_budget``. When a round over the presets gives fewer than ``cases`` attempts, the presets
@@ -39,6 +43,7 @@ import json
 import logging
 import os
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -82,7 +87,7 @@ class EvalReport:
 
     methods: dict[str, MethodResult]
     cases: int
-    seed: int
+    seed: int | list[int]
     out_dir: Path
     files: dict[str, Path] = field(default_factory=dict)
     wall_s: float = 0.0
@@ -103,7 +108,7 @@ class EvalReport:
         lines = [table1_markdown(self.methods, self.cases).rstrip()]
         state = "interrupted" if self.interrupted else ("complete" if self.complete else "incomplete")
         lines.append(f"evaluation {state}: {len(self.methods)} method(s), {self.cases} cases each, "
-                     f"seed {self.seed}, {self.wall_s:.1f} s wall; output: {self.out_dir}")
+                     f"seed {seed_text(self.seed)}, {self.wall_s:.1f} s wall; output: {self.out_dir}")
         return "\n".join(lines)
 
 
@@ -119,11 +124,37 @@ def round_seed(seed: int, round_index: int) -> int:
                % (2**31 - 16))
 
 
-def episode_plan(seed: int, max_rounds: int, layouts: tuple[str, ...] = EVAL_LAYOUTS) -> list[dict[str, Any]]:
+def episode_plan(seed: int | Sequence[int], max_rounds: int,
+                 layouts: tuple[str, ...] = EVAL_LAYOUTS) -> list[dict[str, Any]]:
     """The episodes every method runs, in order, until it has its cases: the layouts of variant ``seed``
-    (0: the presets), round after round with the round's noise seed."""
-    return [{"round": r, "layout": name, "variant": int(seed), "noise_seed": round_seed(seed, r)}
-            for r in range(max_rounds) for name in layouts]
+    (0: the presets; several seeds: each one's in turn), round after round with the round's noise seed."""
+    seeds = [int(seed)] if isinstance(seed, (int, np.integer)) else [int(s) for s in seed]
+    return [{"round": r, "layout": name, "variant": s, "noise_seed": round_seed(s, r)}
+            for r in range(max_rounds) for s in seeds for name in layouts]
+
+
+def seed_text(seed: int | Sequence[int]) -> str:
+    """A seed or a list of seeds as the CLI takes it: ``0`` or ``0,2,6``."""
+    return str(seed) if isinstance(seed, (int, np.integer)) else ",".join(str(s) for s in seed)
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0"``, ``"0,2,6"`` or ``"1-4,9"`` → the seeds in order (each ≥ 0, no repeats); one-line
+    ValueError naming the bad part."""
+    seeds: list[int] = []
+    for part in str(text).split(","):
+        part = part.strip()
+        lo, sep, hi = part.partition("-")
+        try:
+            values = list(range(int(lo), int(hi) + 1)) if sep else [int(part)]
+        except ValueError:
+            raise ValueError(f"--seed: {part!r} is not a seed (give N, N,M,… or A-B)") from None
+        if sep and int(hi) < int(lo):
+            raise ValueError(f"--seed: the range {part!r} is empty")
+        seeds.extend(values)
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"--seed: {text!r} repeats a seed")
+    return seeds
 
 
 def policy_config(spec: str | os.PathLike | None) -> dict[str, Any]:
@@ -391,7 +422,8 @@ def _jsonable(value: Any) -> Any:
     return json.loads(json.dumps(value, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
 
 
-def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, seed: int = 0, tree: str = "harvest",
+def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, seed: int | Sequence[int] = 0,
+             tree: str = "harvest",
              progress: bool = True, profile: str = "sim", max_rounds: int = 4, dumps: bool = False,
              trees: list[str] | None = None, params: dict[str, Any] | None = None,
              max_ticks: int = 200_000) -> EvalReport:
@@ -399,7 +431,7 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
 
     ``methods``: name → ``None``/``"demonstrator"`` (scripted demonstrator) or an ACT checkpoint path.
     ``seed`` picks the layouts (0: the presets; n: their variant n) and the sensor/detector noise
-    (round 0 uses it, later rounds derive theirs from it).
+    (round 0 uses it, later rounds derive theirs from it); a list of seeds pools their layouts.
     ``max_rounds``: passes over the 4 presets at most. ``dumps``: also write each episode's run dumps
     (ticks.jsonl, replay.html, trace.npz, overlays; large). ``params``: tree parameter overrides
     (``max_attempts`` is set per episode). A method that crashes is recorded as failed and the
@@ -418,8 +450,10 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     cases = int(cases)
     if cases < 1:
         raise ValueError("cases must be ≥ 1")
-    if int(seed) < 0:
-        raise ValueError(f"seed must be ≥ 0, got {seed}")
+    seeds = [int(seed)] if isinstance(seed, (int, np.integer)) else [int(s) for s in seed]
+    if not seeds or any(s < 0 for s in seeds):
+        raise ValueError(f"seed must be ≥ 0 (one or several), got {seed}")
+    seed_value: int | list[int] = seeds[0] if len(seeds) == 1 else seeds
     if not methods:
         raise ValueError("no method to evaluate")
     dirs = {name: _safe_dirname(name) for name in methods}
@@ -433,17 +467,17 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     overrides = {k: v for k, v in base_profile.params.items() if k in scope}
     overrides.update(params or {})
     library.build(tree, overrides=dict(overrides, max_attempts=1))  # bad overrides fail here, before any run
-    plan = episode_plan(seed, max_rounds)
+    plan = episode_plan(seeds, max_rounds)
     results = {name: MethodResult(name=name, spec=None if spec is None else str(spec)) for name, spec in methods.items()}
     out_dir.mkdir(parents=True, exist_ok=True)
-    settings = {"cases": cases, "seed": int(seed), "tree": tree, "profile": base_profile.name,
+    settings = {"cases": cases, "seed": seed_value, "tree": tree, "profile": base_profile.name,
                 "max_rounds": max_rounds, "layouts": list(EVAL_LAYOUTS), "overrides": _jsonable(overrides),
                 "methods": {n: results[n].spec for n in methods}}
-    report = EvalReport(methods=results, cases=cases, seed=int(seed), out_dir=out_dir)
+    report = EvalReport(methods=results, cases=cases, seed=seed_value, out_dir=out_dir)
 
     def write_all(current: str | None = None) -> None:
         report.wall_s = time.perf_counter() - t_start
-        report.files.update(write_tables(results, out_dir, cases, extra={"seed": int(seed), "tree": tree}))
+        report.files.update(write_tables(results, out_dir, cases, extra={"seed": seed_value, "tree": tree}))
         state = dict(settings, plan=plan, wall_s=round(report.wall_s, 2), interrupted=report.interrupted,
                      running=current, status={n: {"attempts": len(m.attempts), "episodes": len(m.episodes),
                                                   "error": m.error} for n, m in results.items()})
@@ -471,7 +505,7 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
             pconfig = policy_config(spec)
             try:
                 if pconfig["type"] != DEMONSTRATOR:  # load the checkpoint once; every episode reuses it
-                    cached_policy = make_policy(dict(pconfig), 12.0, int(seed))
+                    cached_policy = make_policy(dict(pconfig), 12.0, seeds[0])
                     m.policy_name = getattr(cached_policy, "name", type(cached_policy).__name__)
             except Exception as exc:  # a checkpoint that does not load: this method fails, the others run
                 m.error = f"policy does not load: {one_line(exc)}"
@@ -507,7 +541,8 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
                         cached_policy.reset()
                         drivers.policy = cached_policy
                     m.policy_name = m.policy_name or getattr(drivers.policy, "name", type(drivers.policy).__name__)
-                    run_dir = mdir / "runs" / f"{ep['round']}-{ep['layout']}" if dumps else None
+                    variant = f"~{ep['variant']}" if ep["variant"] else ""
+                    run_dir = mdir / "runs" / f"{ep['round']}-{ep['layout']}{variant}" if dumps else None
                     run = run_tree(library, tree, drivers, out_dir=run_dir, overrides=dict(overrides, max_attempts=needed),
                                    max_ticks=max_ticks, on_attempt=on_attempt)
                     # attempts recorded at the last tick may not have reached on_attempt: take them from the report
