@@ -313,3 +313,52 @@ def test_a_naive_straight_approach_harvests_most_preset_fruits():
             results.append((name, f.id, s.touching_fingers and not s.attached))
     assert sum(ok for *_, ok in results) >= 20, results
     assert all(ok for name, _, ok in results if name == "sparse")
+
+
+class _StubWorld:
+    """The ground truth SimReferee reads, set by hand."""
+
+    def __init__(self):
+        self.attached, self.binned, self.target_g, self.opening = {1, 2}, set(), 1.0, 0.08
+
+    def fruits_attached(self):
+        return sorted(self.attached)
+
+    def fruits_in_bin(self):
+        return sorted(self.binned)
+
+    def gripper_target(self):
+        return self.target_g
+
+    def gripper_opening(self):
+        return self.opening
+
+    def tcp_fruit_distance(self, fruit_id):
+        return 0.0
+
+
+class _StubGripper:
+    held = None
+
+    def held_fruit(self):
+        return self.held
+
+
+def test_referee_names_a_fruit_held_and_lost_on_the_way_dropped_not_empty():
+    from harvest_bt.drivers.sim.devices import SimReferee
+
+    world, gripper = _StubWorld(), _StubGripper()
+    referee = SimReferee(world, gripper)
+    referee.begin_attempt(1)
+    world.target_g, world.opening = 0.0, 0.06
+    gripper.held = 1                 # closed on the fruit, which leaves its magnet between the fingers
+    world.attached = {2}
+    referee.observe()
+    gripper.held = None              # it slips out on the way to the bin; the fingers shut on nothing
+    world.opening = 0.01
+    referee.observe()
+    verdict = referee.judge("success", None)
+    assert verdict["success"] is False and verdict["approach"] is True
+    assert verdict["reason"] == "dropped" and verdict["knocked_off"] == []
+    world.binned = {1}               # the same attempt with the fruit in the bin is a success
+    assert referee.judge("success", None)["success"] is True

@@ -150,7 +150,8 @@ class SimReferee:
     Success: the scheduled fruit went into the bin during the attempt. Approach success: the TCP came
     within ``approach_distance`` of its surface. Failure reasons, most specific first: wrong fruit
     (another fruit was taken; also an approach failure, as the paper counts it), knocked off (the
-    target left its magnet without being between the fingers), closed early/empty (the gripper shut
+    target left its magnet without being between the fingers), dropped (the fingers held the target
+    but it did not reach the bin: it slipped out on the way), closed early/empty (the gripper shut
     on nothing), else the tree's reason (target lost, IK failure, budget exceeded…).
     """
 
@@ -204,6 +205,8 @@ class SimReferee:
             verdict.update(reason="wrong fruit", approach=False)
         elif self.target in self.knocked:
             verdict["reason"] = "knocked off"
+        elif self.target in self.grasped:
+            verdict["reason"] = "dropped"
         elif self.closed_empty:
             verdict["reason"] = "closed early/empty"
         else:
