@@ -337,9 +337,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mask-padding", action="store_true",
                    help="mask the chunk steps past an episode's end out of the loss (LeRobot's default) instead of "
                         "training them as the held last action")
-    p.add_argument("--action-frame", choices=("chunk", "step"), default="chunk",
-                   help="learn each chunk entry relative to the pose at the query (chunk, default) or to "
-                        "the step before (step: the per-step actions as recorded); a resume keeps the run's")
+    p.add_argument("--action-frame", choices=("step", "chunk"), default="step",
+                   help="learn each chunk entry relative to the step before (step, default: the per-step "
+                        "actions as recorded) or to the pose at the query (chunk); a resume keeps the run's")
     p.set_defaults(func=cmd_train_policy)
 
     p = sub.add_parser("export-policy", help="write a compact (fp16) copy of a policy checkpoint, for shipping")

@@ -185,7 +185,7 @@ def test_training_writes_lerobot_checkpoints(trained):
     assert len((out / "train_log.jsonl").read_text().splitlines()) == 4
 
 
-def test_saved_processors_normalise_environment_state(dataset, trained, meta):
+def test_saved_processors_normalise_environment_state(trained, meta):
     from lerobot.policies import make_pre_post_processors
     from lerobot.policies.act.modeling_act import ACTPolicy
 
@@ -206,11 +206,9 @@ def test_saved_processors_normalise_environment_state(dataset, trained, meta):
     out = pre(batch)
     expected = (E_T - mean) / (std + 1e-8)
     np.testing.assert_allclose(out[act.ENV_KEY][0].numpy(), expected, rtol=1e-4, atol=1e-5)
-    # the postprocessor unnormalises actions with the statistics of the chunk-frame targets (the default
-    # action frame), not those of the per-step actions the dataset records
+    # the postprocessor unnormalises actions with the action stats
     a = post(torch.zeros(1, 100, 7))
-    view = act.open_dataset(REPO, dataset, policy.config, action_frame="chunk")
-    np.testing.assert_allclose(a[0, 0].numpy(), view.action_target_stats()["mean"], atol=1e-6)
+    np.testing.assert_allclose(a[0, 0].numpy(), np.asarray(meta.stats["action"]["mean"]), atol=1e-6)
 
 
 def test_resume_continues_the_same_run(dataset, trained, tmp_path):

@@ -98,11 +98,21 @@ def test_the_training_view_gives_chunk_frame_targets_and_their_statistics(datase
 
 def test_a_chunk_frame_checkpoint_says_so_and_the_driver_returns_per_step_actions(dataset, tmp_path):
     out = tmp_path / "run"
-    report = act.train(dataset, REPO, out, steps=2, batch_size=4, save_every=2, progress=False, **TINY)
+    report = act.train(dataset, REPO, out, steps=2, batch_size=4, save_every=2, progress=False,
+                       action_frame="chunk", **TINY)
     assert json.loads((out / act.TRAIN_SETTINGS_FILE).read_text())["action_frame"] == "chunk"
     assert read_action_frame(report.checkpoint) == "chunk"
     # the saved normaliser has the chunk-frame statistics, not the per-step action's
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+
+    view = act.open_dataset(REPO, dataset, act.make_config("hp-act", LeRobotDatasetMetadata(REPO, root=dataset)),
+                            action_frame="chunk")
+    from lerobot.policies import make_pre_post_processors
+
     policy = LeRobotPolicy.from_checkpoint(out)
+    _, post = make_pre_post_processors(policy.config, pretrained_path=str(report.checkpoint))
+    np.testing.assert_allclose(post(torch.zeros(1, 100, 7))[0, 0].numpy(), view.action_target_stats()["mean"],
+                               atol=1e-6)
     assert policy.action_frame == "chunk"
     rgb = np.full((480, 640, 3), 128, np.uint8)
     x_t, e_t = np.r_[np.zeros(6), 1.0], np.array([0.05, -0.03, 0.02, 0.05, -0.03, 0.02, 1.0, 0.9])
@@ -116,6 +126,9 @@ def test_a_chunk_frame_checkpoint_says_so_and_the_driver_returns_per_step_action
     act.train(dataset, REPO, out, steps=3, batch_size=4, save_every=3, progress=False, resume=True,
               action_frame="step")
     assert read_action_frame(out / "checkpoints/last/pretrained_model") == "chunk"
+    # the default is the per-step frame, and its checkpoints say so
+    plain = act.train(dataset, REPO, tmp_path / "plain", steps=1, batch_size=4, save_every=1, progress=False, **TINY)
+    assert read_action_frame(plain.checkpoint) == "step" and LeRobotPolicy.from_checkpoint(plain.checkpoint).action_frame == "step"
 
 
 def test_checkpoints_without_the_file_are_per_step_and_a_bad_file_is_one_line(tmp_path):

@@ -4,10 +4,11 @@ The tree executes a chunk of H per-step displacements (DESIGN §3: a_τ = [Δp, 
 previous commanded pose, R' = Exp(Δr)·R), and demonstrations record them so. A policy can learn that
 chunk in either of two frames (``action_frame`` of a training run, saved with its checkpoint):
 
-- ``"step"``: the chunk as recorded, each displacement relative to the commanded pose before it.
+- ``"step"`` (the default): the chunk as recorded, each displacement relative to the commanded pose
+  before it.
   The pose reached after τ steps is the sum of τ predictions, so their errors add up over the k = 50
   executed steps: a bias of 0.2 mm per step is 1 cm at the fruit, which is what knocks it off.
-- ``"chunk"`` (the default): every entry relative to the commanded pose at the query, c_τ = pose after
+- ``"chunk"``: every entry relative to the commanded pose at the query, c_τ = pose after
   executing a_t … a_{t+τ} relative to the pose before a_t (Δp the summed displacement, Δr the rotation
   vector of Exp(Δr_{t+τ})···Exp(Δr_t), g as recorded). The loss then weighs the error of each pose the
   arm will be sent to, and the last ones can copy the gripper-to-harvest-point vector of e_t directly
@@ -15,6 +16,11 @@ chunk in either of two frames (``action_frame`` of a training run, saved with it
   turns the prediction back into per-step displacements (:func:`steps_from_chunk`), so the tree, the
   executor and the Policy interface see the same H×7 chunk as ever, and executing it reaches
   pose_t ⊕ c_τ exactly at step τ.
+
+Measured (hp-act, the same 100 demonstrations, 100 held-out cases on preset variants 1, 3, 4, 5):
+the chunk frame learns faster (2,000 steps: 62 % success against 18 % on 50 of the cases) but is
+no better later (5,000 steps at 1e-4: 56 % both; 6,000 steps with 1e-5 from 4,500: 65 %, where the
+per-step run reached 75 % at 10,000 steps with 1e-5 from 7,000), so "step" stays the default.
 
 Past an episode's end the chunk is held: the arm stays at the episode's last commanded pose with the
 last gripper target (what the demonstration did once the fruit was held).
@@ -29,7 +35,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 ACTION_FRAMES = ("step", "chunk")
-DEFAULT_ACTION_FRAME = "chunk"
+DEFAULT_ACTION_FRAME = "step"
 #: Saved next to a checkpoint's config.json: what harvest-bt needs to run it that LeRobot's config has no
 #: field for ({"action_frame": ...}). A checkpoint without it predicts per-step actions ("step").
 POLICY_META_FILE = "harvest_bt_policy.json"
