@@ -549,7 +549,6 @@ class ChunkedFrames:
         import torch
 
         self.action_frame = check_action_frame(action_frame)
-
         self.base, self.meta = base, base.meta
         self.episodes, self.absolute_to_relative_idx = base.episodes, base.absolute_to_relative_idx
         self.delta_indices = {k: torch.as_tensor(list(v), dtype=torch.long) for k, v in delta_indices.items()}

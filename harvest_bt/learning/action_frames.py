@@ -99,15 +99,6 @@ def chunk_from_steps(steps: np.ndarray) -> np.ndarray:
     return chunk_targets(positions, rotations, np.asarray(steps)[:, 6], 0, np.arange(len(steps)))
 
 
-def target_stats(targets: np.ndarray) -> dict[str, np.ndarray]:
-    """LeRobot-style statistics (mean, std, min, max, count) of chunk-frame targets (N×7): what the
-    normaliser of a chunk-frame policy's action must use instead of the per-step action's."""
-    targets = np.asarray(targets, dtype=np.float64)
-    return {"mean": targets.mean(0).astype(np.float32), "std": targets.std(0).astype(np.float32),
-            "min": targets.min(0).astype(np.float32), "max": targets.max(0).astype(np.float32),
-            "count": np.array([len(targets)])}
-
-
 def write_policy_meta(pretrained_dir: str | Path, action_frame: str) -> None:
     """Save :data:`POLICY_META_FILE` next to a checkpoint's config.json."""
     path = Path(pretrained_dir) / POLICY_META_FILE

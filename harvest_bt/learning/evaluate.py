@@ -128,9 +128,14 @@ def episode_plan(seed: int | Sequence[int], max_rounds: int,
                  layouts: tuple[str, ...] = EVAL_LAYOUTS) -> list[dict[str, Any]]:
     """The episodes every method runs, in order, until it has its cases: the layouts of variant ``seed``
     (0: the presets; several seeds: each one's in turn), round after round with the round's noise seed."""
-    seeds = [int(seed)] if isinstance(seed, (int, np.integer)) else [int(s) for s in seed]
+    seeds = as_seeds(seed)
     return [{"round": r, "layout": name, "variant": s, "noise_seed": round_seed(s, r)}
             for r in range(max_rounds) for s in seeds for name in layouts]
+
+
+def as_seeds(seed: int | Sequence[int]) -> list[int]:
+    """One seed or several, as a list of ints."""
+    return [int(seed)] if isinstance(seed, (int, np.integer)) else [int(s) for s in seed]
 
 
 def seed_text(seed: int | Sequence[int]) -> str:
@@ -450,7 +455,7 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     cases = int(cases)
     if cases < 1:
         raise ValueError("cases must be ≥ 1")
-    seeds = [int(seed)] if isinstance(seed, (int, np.integer)) else [int(s) for s in seed]
+    seeds = as_seeds(seed)
     if not seeds or any(s < 0 for s in seeds):
         raise ValueError(f"seed must be ≥ 0 (one or several), got {seed}")
     seed_value: int | list[int] = seeds[0] if len(seeds) == 1 else seeds
