@@ -39,6 +39,12 @@ venv="${HARVEST_BT_VENV:-.venv}"
 stamp=$(sha256sum pyproject.toml | cut -c1-16)
 if [ ! -x "$venv/bin/python" ] || [ "$(cat "$venv/.harvest-bt-stamp" 2>/dev/null)" != "$stamp" ]; then
   py=$(find_python)
+  mkdir -p "$(dirname "$venv")"
+  free_gb=$(df -Pk "$(dirname "$venv")" | awk 'NR == 2 {print int($4 / 1048576)}')
+  if [ "$free_gb" -lt 8 ]; then
+    echo "setup: the environment needs about 8 GB free in $(dirname "$venv"); only ${free_gb} GB free" >&2
+    exit 1
+  fi
   [ -x "$venv/bin/python" ] || $py -m venv "$venv"
   echo "setup: installing harvest-bt and its dependencies into $venv (torch and LeRobot: a few GB, minutes)" >&2
   "$venv/bin/python" -m pip install -q --upgrade pip
