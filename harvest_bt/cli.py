@@ -206,7 +206,7 @@ def cmd_train_policy(args: argparse.Namespace) -> int:
                            steps=args.steps, batch_size=args.batch_size, seed=args.seed,
                            save_every=args.save_every, resume=args.resume, progress=True,
                            hold_after_end=not args.mask_padding, lr=args.lr,
-                           action_frame=args.action_frame)
+                           action_frame=args.action_frame, augment=args.augment)
     except (FileExistsError, FileNotFoundError, ValueError) as err:
         raise UsageError(str(err)) from err
     print(report.summary())
@@ -226,14 +226,13 @@ def cmd_export_policy(args: argparse.Namespace) -> int:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from harvest_bt.learning.evaluate import evaluate, parse_methods, parse_seeds
+    from harvest_bt.learning.evaluate import evaluate, parse_layouts, parse_methods, parse_seeds
 
     try:
         methods = parse_methods(args.methods)
         seeds = parse_seeds(args.seed)
         report = evaluate(methods, Path(args.out), cases=args.cases, seed=seeds[0] if len(seeds) == 1 else seeds,
-                          tree=args.tree,
-                          progress=True, trees=args.trees)
+                          tree=args.tree, progress=True, trees=args.trees, layouts=parse_layouts(args.layouts))
     except (FileNotFoundError, ValueError) as err:
         raise UsageError(str(err)) from err
     print(report.format())
@@ -340,6 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--action-frame", choices=("step", "chunk"), default="step",
                    help="learn each chunk entry relative to the step before (step, default: the per-step "
                         "actions as recorded) or to the pose at the query (chunk); a resume keeps the run's")
+    p.add_argument("--augment", action="store_true",
+                   help="LeRobot's image augmentation on the training images (colour, sharpness, ±5° ±5%% affine); "
+                        "a resume keeps the run's")
     p.set_defaults(func=cmd_train_policy)
 
     p = sub.add_parser("export-policy", help="write a compact (fp16) copy of a policy checkpoint, for shipping")
@@ -355,6 +357,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", default="0",
                    help="varies the layouts and the sensor/detector noise reproducibly (0: the four presets "
                         "themselves; n: variant n of each preset); several (0,2,6-8) pool their layouts")
+    p.add_argument("--layouts", default="protocol",
+                   help="protocol (the paper's four: sparse, moderate, dense, clustered), occlusion (the occlusion "
+                        "experiment: occlusion-0..3, every fruit behind 0-3 front leaves) or layout names, comma-separated")
     p.add_argument("--tree", default="harvest")
     p.add_argument("--out", default="runs/eval")
     p.set_defaults(func=cmd_eval)

@@ -27,8 +27,17 @@ def phi_bin(phi: float) -> int | None:
     return None
 
 
+def reason_kind(reason: Any) -> str:
+    """The kind of a failure reason: its text before the first ": " ("IK failure: no joint solution
+    for the TCP at [x, y, z]" → "IK failure"), so that reasons carrying a pose or a value are
+    counted together; the full text stays in the per-attempt records."""
+    text = "unknown" if reason is None else str(reason)
+    return text.split(": ", 1)[0].strip() or text
+
+
 def summarise(attempts: list[dict[str, Any]]) -> dict[str, Any]:
-    """Success, approach success, mean cycle time over successes, failure reasons, and by φ bin."""
+    """Success, approach success, mean cycle time over successes, failure reasons counted by kind
+    (:func:`reason_kind`), and by φ bin."""
     cycle_times = [a["cycle_time_s"] for a in attempts if a["success"] and a.get("cycle_time_s") is not None]
     by_bin = []
     for i, (lo, hi) in enumerate(PHI_BINS):
@@ -42,7 +51,7 @@ def summarise(attempts: list[dict[str, Any]]) -> dict[str, Any]:
         "success_rate": _rate([a["success"] for a in attempts]),
         "approach_rate": _rate([a["approach"] for a in attempts]),
         "mean_cycle_time_s": sum(cycle_times) / len(cycle_times) if cycle_times else None,
-        "failure_reasons": dict(Counter(a["failure_reason"] for a in attempts if not a["success"])),
+        "failure_reasons": dict(Counter(reason_kind(a["failure_reason"]) for a in attempts if not a["success"])),
         "by_occlusion": by_bin,
     }
 

@@ -391,3 +391,42 @@ def test_a_resume_with_a_learning_rate_anneals_from_there(dataset, tmp_path):
     assert schedule == [{"from_step": 0, "lr": [1e-4]}, {"from_step": 2, "lr": [1e-5]}]
     with pytest.raises(ValueError, match="lr must be"):
         act.train(dataset, REPO, out, steps=6, progress=False, resume=True, lr=0.0)
+
+
+def test_augmentation_moves_rgb_and_mask_together_and_leaves_the_mask_colours():
+    """One draw of the random parameters for every image of an item: under a shift the mask moves
+    with the RGB frame; a colour jitter changes the RGB frame only."""
+    from types import SimpleNamespace
+
+    from torchvision.transforms import v2
+
+    image = torch.zeros(3, 48, 64, dtype=torch.uint8)
+    image[:, 20:30, 25:40] = 200
+    item = {act.IMAGE_KEY: image.clone(), act.MASK_KEY: image.clone(), act.STATE_KEY: torch.ones(7)}
+    shift = SimpleNamespace(image_transforms=v2.RandomAffine(degrees=0.0, translate=(0.2, 0.2)))
+    torch.manual_seed(3)
+    act.ChunkedFrames._augment(shift, item)
+    assert not torch.equal(item[act.IMAGE_KEY], image)
+    assert torch.equal(item[act.IMAGE_KEY], item[act.MASK_KEY])
+    assert type(item[act.MASK_KEY]) is torch.Tensor and torch.equal(item[act.STATE_KEY], torch.ones(7))
+
+    item = {act.IMAGE_KEY: image.clone(), act.MASK_KEY: image.clone()}
+    act.ChunkedFrames._augment(SimpleNamespace(image_transforms=v2.ColorJitter(brightness=(0.5, 0.5))), item)
+    assert int(item[act.IMAGE_KEY].max()) == 100 and torch.equal(item[act.MASK_KEY], image)
+
+
+def test_augmented_training_uses_lerobots_transforms_and_a_resume_keeps_them(dataset, tmp_path):
+    from lerobot.transforms.transforms import ImageTransforms
+
+    assert act.image_augmentation(False) is None
+    assert isinstance(act.image_augmentation(True), ImageTransforms)
+    out = tmp_path / "run"
+    act.train(dataset, REPO, out, steps=2, batch_size=8, save_every=2, log_every=1, progress=False,
+              augment=True, **TINY)
+    assert json.loads((out / act.TRAIN_SETTINGS_FILE).read_text())["augment"] is True
+    recorded = json.loads((out / "checkpoints/last/pretrained_model/train_config.json").read_text())
+    assert recorded["dataset"]["image_transforms"]["enable"] is True
+    act.train(dataset, REPO, out, steps=3, batch_size=8, save_every=3, log_every=1, progress=False,
+              resume=True)
+    recorded = json.loads((out / "checkpoints/last/pretrained_model/train_config.json").read_text())
+    assert recorded["dataset"]["image_transforms"]["enable"] is True

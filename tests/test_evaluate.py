@@ -172,3 +172,31 @@ def test_eval_command_refuses_a_bad_seed_in_one_line(tmp_path, capsys):
     assert main(["eval", "--methods", "demonstrator", "--seed", "1-x", "--out", str(tmp_path / "e")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "'1-x' is not a seed" in err
+
+
+def test_layout_sets_and_named_layouts():
+    assert ev.parse_layouts("protocol") == ev.EVAL_LAYOUTS
+    assert ev.parse_layouts("occlusion") == ev.OCCLUSION_LAYOUTS
+    assert ev.parse_layouts("dense, occlusion-3") == ("dense", "occlusion-3")
+    with pytest.raises(ValueError, match="unknown layout 'jungle'"):
+        ev.parse_layouts("dense,jungle")
+    with pytest.raises(ValueError, match="repeats"):
+        ev.parse_layouts("dense,dense")
+    plan = ev.episode_plan([0, 1], max_rounds=1, layouts=ev.OCCLUSION_LAYOUTS)
+    assert [(p["layout"], p["variant"]) for p in plan] == [(n, s) for s in (0, 1) for n in ev.OCCLUSION_LAYOUTS]
+
+
+def test_eval_runs_on_the_occlusion_layouts(tmp_path):
+    report = ev.evaluate({"demonstrator": None}, tmp_path, cases=2, layouts=("occlusion-3",), progress=False)
+    attempts = report.methods["demonstrator"].attempts
+    assert len(attempts) == 2 and {a["layout"] for a in attempts} == {"occlusion-3"}
+    assert json.loads((tmp_path / "eval.json").read_text())["layouts"] == ["occlusion-3"]
+    assert json.loads((tmp_path / "table2.json").read_text())["layouts"] == ["occlusion-3"]
+
+
+def test_eval_command_refuses_an_unknown_layout_in_one_line(tmp_path, capsys):
+    from harvest_bt.cli import main
+
+    assert main(["eval", "--methods", "demonstrator", "--layouts", "jungle", "--out", str(tmp_path / "e")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "unknown layout 'jungle'" in err

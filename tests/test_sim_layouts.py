@@ -154,14 +154,33 @@ def test_the_sim_profile_takes_a_variant_of_a_preset_only():
 
 
 def test_presets_are_listed_and_documented():
+    from harvest_bt.drivers.sim.layouts import NAMED_LAYOUTS
+
     names = list_layouts()
-    assert names == ["sparse", "moderate", "dense", "clustered"]
+    assert names == ["sparse", "moderate", "dense", "clustered",
+                     "occlusion-0", "occlusion-1", "occlusion-2", "occlusion-3"]
+    assert list(PRESETS) == names[:4]
     for name in names:
         layout = preset(name)
         assert layout.name == name
-        assert layout.description and PRESETS[name].__doc__
+        assert layout.description and NAMED_LAYOUTS[name].__doc__
         assert preset(name) is layout  # built once
-    assert sum(len(preset(n).fruits) for n in names) == 25  # the paper's 25 cases
+    assert sum(len(preset(n).fruits) for n in PRESETS) == 25  # the paper's 25 cases
+
+
+def test_front_leaves_fixes_every_fruits_leaf_count():
+    from harvest_bt.drivers.sim.layouts import PRESET_PARAMS
+
+    with pytest.raises(ValueError, match="front_leaves must be"):
+        generate_layout(0, front_leaves=5)
+    bare = generate_layout(3, n_fruits=5, leaf_density=0.0, front_leaves=0)
+    light = generate_layout(3, n_fruits=5, leaf_density=0.0, front_leaves=1)
+    heavy = generate_layout(3, n_fruits=5, leaf_density=0.0, front_leaves=4)
+    assert bare.fruits == light.fruits == heavy.fruits  # the leaves come after the fruits
+    # leaf_density 0: round(2 + 0) decorative leaves plus one per branch, then k per fruit
+    assert len(light.leaves) - len(bare.leaves) == 5 and len(heavy.leaves) - len(bare.leaves) == 20
+    levels = [PRESET_PARAMS[f"occlusion-{k}"]["front_leaves"] for k in range(4)]
+    assert levels == sorted(levels) and levels[0] == 0
 
 
 @pytest.fixture(scope="module")

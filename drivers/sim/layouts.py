@@ -540,7 +540,11 @@ def _segment_hits_sphere(a, b, centre, radius) -> bool:
 
 
 class _Generator:
-    def __init__(self, seed: int, n_fruits: int, leaf_density: float, cluster: float, pull_force: float, camera):
+    def __init__(self, seed: int, n_fruits: int, leaf_density: float, cluster: float, pull_force: float, camera,
+                 front_leaves: int | None = None):
+        if front_leaves is not None and front_leaves not in (0, 1, 2, 3, 4):
+            raise ValueError(f"front_leaves must be 0, 1, 2, 3 or 4 (got {front_leaves})")
+        self.front_leaves = front_leaves
         if n_fruits < 1:
             raise ValueError(f"n_fruits must be ≥ 1 (got {n_fruits})")
         if not 0.0 <= leaf_density <= 1.0:
@@ -677,7 +681,8 @@ class _Generator:
 
     def _front_leaves(self, f: dict, level: int) -> list[LeafSpec]:
         """``level`` leaves in front of fruit ``f`` (from the home camera), each covering a side of its
-        outline: level 1 ≈ φ 0.25–0.5, level 2 ≈ 0.5–0.75, level 3 ≈ 0.75–1."""
+        outline: level 1 ≈ φ 0.25–0.5, level 2 ≈ 0.5–0.75, level 3 ≈ 0.75–1, level 4 the same through
+        a smaller window."""
         rng = self.rng
         view = self.view
         c, r = f["centre"], f["radius"]
@@ -748,7 +753,10 @@ class _Generator:
                                  f"(placed {len(self.fruits)}); ask for fewer")
         leaves: list[LeafSpec] = []
         p = self.density
-        levels = rng.binomial(3, p, size=len(self.fruits))
+        if self.front_leaves is None:
+            levels = rng.binomial(3, p, size=len(self.fruits))
+        else:
+            levels = np.full(len(self.fruits), self.front_leaves)
         for f, level in zip(self.fruits, levels):
             if level > 0:
                 leaves.extend(self._front_leaves(f, int(level)))
@@ -764,7 +772,8 @@ class _Generator:
 
 
 def generate_layout(seed: int, n_fruits: int = 6, leaf_density: float = 0.35, *, cluster: float = 0.0,
-                    pull_force: float = 5.0, name: str | None = None, camera=None) -> Layout:
+                    pull_force: float = 5.0, name: str | None = None, camera=None,
+                    front_leaves: int | None = None) -> Layout:
     """A seeded random layout: same arguments → identical layout.
 
     - ``n_fruits`` oranges (r 35–40 mm), each reachable with a horizontal radial approach, its whole
@@ -775,6 +784,9 @@ def generate_layout(seed: int, n_fruits: int = 6, leaf_density: float = 0.35, *,
       and the home camera, each covering one side of its outline (0 leaves: φ ≈ 0; 1: φ ≈ 0.25–0.5;
       2: ≈ 0.5–0.75; 3: ≈ 0.75–1, a window between leaves), plus round(2 + 10·leaf_density) + one per
       branch decorative leaves on the branches that cover no fruit in the home view.
+    - ``front_leaves`` ∈ {0, …, 4}: every fruit gets exactly that many front leaves instead of the
+      binomial draw (4: a small window between them) (the occlusion experiment's layouts, :data:`OCCLUSION_LAYOUTS`); ``leaf_density``
+      then only sets the number of decorative leaves.
     - ``cluster`` ∈ [0, 1]: probability that the next fruit hangs from the same branch as the previous
       one, just behind it (up to 3 per branch): occlusion by a neighbouring fruit.
     - ``pull_force``: the magnet's hold (N), the same for every fruit as in the paper.
@@ -783,7 +795,7 @@ def generate_layout(seed: int, n_fruits: int = 6, leaf_density: float = 0.35, *,
     Raises ValueError when the fruits do not fit (too many for the reachable region).
     """
     return _Generator(int(seed), int(n_fruits), float(leaf_density), float(cluster), float(pull_force),
-                      camera).run(name or f"seed-{int(seed)}")
+                      camera, front_leaves).run(name or f"seed-{int(seed)}")
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -797,6 +809,11 @@ PRESET_PARAMS: dict[str, dict[str, Any]] = {
     "moderate": {"seed": 23, "n_fruits": 6, "leaf_density": 0.4},
     "dense": {"seed": 37, "n_fruits": 7, "leaf_density": 0.85},
     "clustered": {"seed": 41, "n_fruits": 7, "leaf_density": 0.25, "cluster": 0.8},
+    # the occlusion experiment (Table II by level): every fruit behind exactly k front leaves
+    "occlusion-0": {"seed": 53, "n_fruits": 6, "leaf_density": 0.0, "front_leaves": 0},
+    "occlusion-1": {"seed": 59, "n_fruits": 6, "leaf_density": 1 / 3, "front_leaves": 1},
+    "occlusion-2": {"seed": 61, "n_fruits": 6, "leaf_density": 2 / 3, "front_leaves": 2},
+    "occlusion-3": {"seed": 67, "n_fruits": 6, "leaf_density": 1.0, "front_leaves": 4},
 }
 
 
@@ -842,6 +859,36 @@ def clustered() -> Layout:
 PRESETS: dict[str, Callable[[], Layout]] = {"sparse": sparse, "moderate": moderate, "dense": dense,
                                              "clustered": clustered}
 
+
+def _occlusion_layout(level: int) -> Callable[[], Layout]:
+    name = f"occlusion-{level}"
+    params = PRESET_PARAMS[name]
+    leaves = params["front_leaves"]
+
+    def build() -> Layout:
+        return _preset_layout(name)
+
+    build.__name__ = name.replace("-", "_")
+    build.__doc__ = (f"``{name}``: 6 oranges on separate branches, every one behind exactly {leaves} front "
+                     f"{'leaf' if leaves == 1 else 'leaves'} (seed {params['seed']}): "
+                     f"{FRONT_LEAVES_GIVE[leaves]} from the home view. Level {level} of the occlusion "
+                     "experiment (Table II with every level populated: ``harvest-bt eval --layouts "
+                     "occlusion``), not one of the paper's protocol layouts.")
+    return build
+
+
+#: What k front leaves per fruit give (ground-truth φ of the whole outline from the home view; the
+#: pipeline's φ of eq. 7, on the detector's mask and the depth image, reads lower).
+FRONT_LEAVES_GIVE = ("φ ≈ 0", "φ ≈ 0.25–0.5", "φ ≈ 0.5–0.75", "φ ≈ 0.75–1, the fruit seen through a window",
+                     "φ ≈ 0.75–1 with a third or less of the fruit visible through a small window")
+
+#: The occlusion experiment's layouts, light to heavy: name → a function building it (0, 1, 2 and 4
+#: front leaves per fruit: with 3, the pipeline's φ at selection stays below 0.75 for most fruits).
+OCCLUSION_LAYOUTS: dict[str, Callable[[], Layout]] = {f"occlusion-{k}": _occlusion_layout(k) for k in range(4)}
+
+#: Every named layout: the protocol's presets, then the occlusion experiment's.
+NAMED_LAYOUTS: dict[str, Callable[[], Layout]] = {**PRESETS, **OCCLUSION_LAYOUTS}
+
 #: salt of the variant seeds (:func:`variant_seed`), so they are not the demonstrations' seeds
 _VARIANT_SALT = 0x5EED_7A21
 
@@ -865,8 +912,8 @@ def preset_variant(name: str, variant: int = 0) -> Layout:
     """Preset ``name`` (``variant`` 0) or another layout of the same kind: the preset's generator
     arguments (fruit count, leaf density, clustering) with :func:`variant_seed` — same arguments, same
     layout. Named ``"<name>~<variant>"``. ValueError for an unknown name or a negative variant."""
-    if name not in PRESETS:
-        raise ValueError(f"unknown layout preset {name!r}; presets: {', '.join(PRESETS)}")
+    if name not in NAMED_LAYOUTS:
+        raise ValueError(f"unknown layout preset {name!r}; presets: {', '.join(NAMED_LAYOUTS)}")
     variant = int(variant)
     if variant < 0:
         raise ValueError(f"layout variant must be ≥ 0, got {variant}")
@@ -882,19 +929,19 @@ def preset_variant(name: str, variant: int = 0) -> Layout:
 
 
 def list_layouts() -> list[str]:
-    """The preset names, in the order of :data:`PRESETS`."""
-    return list(PRESETS)
+    """The named layouts: the protocol's presets (:data:`PRESETS`), then the occlusion experiment's."""
+    return list(NAMED_LAYOUTS)
 
 
 @lru_cache(maxsize=None)
 def _preset_cached(name: str) -> Layout:
-    layout = PRESETS[name]()
+    layout = NAMED_LAYOUTS[name]()
     return Layout(layout.name, layout.seed, layout.fruits, layout.leaves, layout.branches, layout.trunk,
-                  description=(PRESETS[name].__doc__ or "").strip())
+                  description=(NAMED_LAYOUTS[name].__doc__ or "").strip())
 
 
 def preset(name: str) -> Layout:
-    """The named preset layout; ValueError naming the presets for an unknown name."""
-    if name not in PRESETS:
-        raise ValueError(f"unknown layout preset {name!r}; presets: {', '.join(PRESETS)}")
+    """The named layout; ValueError naming them all for an unknown name."""
+    if name not in NAMED_LAYOUTS:
+        raise ValueError(f"unknown layout preset {name!r}; presets: {', '.join(NAMED_LAYOUTS)}")
     return _preset_cached(name)

@@ -545,10 +545,12 @@ class ChunkedFrames:
     statistics are :meth:`action_target_stats`.
     """
 
-    def __init__(self, base, delta_indices: dict[str, list[int]], action_frame: str = "step") -> None:
+    def __init__(self, base, delta_indices: dict[str, list[int]], action_frame: str = "step",
+                 image_transforms=None) -> None:
         import torch
 
         self.action_frame = check_action_frame(action_frame)
+        self.image_transforms = image_transforms
         self.base, self.meta = base, base.meta
         self.episodes, self.absolute_to_relative_idx = base.episodes, base.absolute_to_relative_idx
         self.delta_indices = {k: torch.as_tensor(list(v), dtype=torch.long) for k, v in delta_indices.items()}
@@ -604,8 +606,25 @@ class ChunkedFrames:
         return {"mean": mean.astype(np.float32), "std": std.astype(np.float32), "min": lo.astype(np.float32),
                 "max": hi.astype(np.float32), "count": np.array([count])}
 
+    def _augment(self, item: dict) -> None:
+        """Apply :attr:`image_transforms` to the item's images in place, with one draw of the random
+        parameters for all of them: the mask image stays aligned with the RGB frame under the affine
+        part, and, wrapped as a ``tv_tensors.Mask``, is left alone by the photometric part."""
+        from torchvision import tv_tensors
+
+        keys = [k for k in (IMAGE_KEY, MASK_KEY) if k in item]
+        if not keys:
+            return
+        images = [item[k] if k == IMAGE_KEY else tv_tensors.Mask(item[k]) for k in keys]
+        out = self.image_transforms(*images)
+        out = out if len(keys) > 1 else (out,)
+        for k, image in zip(keys, out, strict=True):
+            item[k] = image.as_subclass(type(item[k])) if k == MASK_KEY else image
+
     def __getitem__(self, idx):
         item = self.base[idx]
+        if self.image_transforms is not None:
+            self._augment(item)
         abs_idx, ep = int(item["index"]), int(item["episode_index"])
         start, end = self._bounds[ep]
         for key, deltas in self.delta_indices.items():
@@ -621,10 +640,22 @@ class ChunkedFrames:
         return item
 
 
-def open_dataset(repo_id: str, root: str | Path, config, fast_chunks: bool = True, action_frame: str = "step"):
+def image_augmentation(enable: bool):
+    """LeRobot's own training-time image augmentation (``ImageTransformsConfig``'s defaults: up to 3
+    of brightness, contrast, saturation, hue, sharpness jitter and a ±5°, ±5 % random affine), as
+    ``lerobot-train --dataset.image_transforms.enable=true`` uses it, or ``None`` when off."""
+    from lerobot.transforms.transforms import ImageTransforms, ImageTransformsConfig
+
+    return ImageTransforms(ImageTransformsConfig(enable=True)) if enable else None
+
+
+def open_dataset(repo_id: str, root: str | Path, config, fast_chunks: bool = True, action_frame: str = "step",
+                 augment: bool = False):
     """The training dataset for ``config``: LeRobot's ``make_dataset`` semantics (``delta_timestamps``
     from the config's delta indices, dataset statistics rather than ImageNet's), returned as a
-    :class:`ChunkedFrames` view when ``fast_chunks``, else LeRobot's ``LeRobotDataset`` as is."""
+    :class:`ChunkedFrames` view when ``fast_chunks``, else LeRobot's ``LeRobotDataset`` as is.
+    ``augment`` applies :func:`image_augmentation` to the images of every item (jointly in the
+    chunked view; per camera in LeRobot's)."""
     from lerobot.datasets import LeRobotDataset
     from lerobot.datasets.factory import resolve_delta_timestamps
     from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
@@ -640,12 +671,14 @@ def open_dataset(repo_id: str, root: str | Path, config, fast_chunks: bool = Tru
                                                    and k not in meta.camera_keys)}
     if check_action_frame(action_frame) != "step" and not (fast_chunks and delta_timestamps):
         raise ValueError(f"action_frame {action_frame!r} needs the chunked dataset view (fast_chunks=True)")
+    transforms = image_augmentation(augment)
     if not fast_chunks or not delta_timestamps:
-        return LeRobotDataset(repo_id, root=root, delta_timestamps=delta_timestamps, return_uint8=True)
+        return LeRobotDataset(repo_id, root=root, delta_timestamps=delta_timestamps, return_uint8=True,
+                              image_transforms=transforms)
     base = LeRobotDataset(repo_id, root=root, return_uint8=True)
     fps = meta.fps
     return ChunkedFrames(base, {k: [round(t * fps) for t in ts] for k, ts in delta_timestamps.items()},
-                         action_frame=action_frame)
+                         action_frame=action_frame, image_transforms=transforms)
 
 
 def _set_seed(seed: int) -> None:
@@ -656,15 +689,17 @@ def _set_seed(seed: int) -> None:
 
 def _train_pipeline_config(config, dataset_root: Path, repo_id: str, out_dir: Path, steps: int,
                            batch_size: int, seed: int, save_every: int, log_every: int,
-                           num_workers: int):
+                           num_workers: int, augment: bool = False):
     """LeRobot's TrainPipelineConfig for this run: saved as train_config.json in every checkpoint
     (what ``lerobot-train --config_path=... --resume=true`` reads) and used by LeRobot's dataset and
     optimiser factories. Built directly (``validate()`` parses sys.argv, so it is not called)."""
     from lerobot.configs.default import DatasetConfig
     from lerobot.configs.train import TrainPipelineConfig
+    from lerobot.transforms.transforms import ImageTransformsConfig
 
     return TrainPipelineConfig(
-        dataset=DatasetConfig(repo_id=repo_id, root=str(dataset_root), use_imagenet_stats=False),
+        dataset=DatasetConfig(repo_id=repo_id, root=str(dataset_root), use_imagenet_stats=False,
+                              image_transforms=ImageTransformsConfig(enable=augment)),
         policy=config,
         output_dir=out_dir,
         job_name=f"harvest-bt-{method_of(config)}",
@@ -684,7 +719,7 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
           steps: int = 10_000, batch_size: int = 8, lr: float | None = None, seed: int = 0,
           save_every: int = 1_000, log_every: int = 100, resume: bool = False, progress: bool = True,
           num_workers: int = 0, min_std: float = 1e-6, fast_chunks: bool = True, hold_after_end: bool = True,
-          action_frame: str = DEFAULT_ACTION_FRAME, **config_overrides) -> TrainReport:
+          action_frame: str = DEFAULT_ACTION_FRAME, augment: bool = False, **config_overrides) -> TrainReport:
     """Train an ACT policy for ``method`` on the LeRobotDataset at ``dataset_root`` (on CPU).
 
     Checkpoints (LeRobot layout, see the module doc) every ``save_every`` steps and after the last;
@@ -707,6 +742,8 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     displacements, "chunk" every chunk entry relative to the commanded pose at the query; saved in
     ``harvest_bt_train.json`` (a resume keeps it) and with every checkpoint
     (:data:`~.action_frames.POLICY_META_FILE`), where the policy driver reads it.
+    ``augment`` turns on LeRobot's image augmentation (:func:`image_augmentation`) for the training
+    images; saved in ``harvest_bt_train.json`` and LeRobot's ``train_config.json`` (a resume keeps it).
     Deterministic for a seed on CPU as far as torch is (single process data loading by default).
     """
     import torch
@@ -741,6 +778,7 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
         previous = json.loads(settings_path.read_text()) if settings_path.is_file() else {}
         hold_after_end = bool(previous.get("hold_after_end", False))
         action_frame = previous.get("action_frame", "step")
+        augment = bool(previous.get("augment", False))
     elif last_checkpoint(out_dir) is not None:
         raise FileExistsError(f"{out_dir} already holds checkpoints: pass resume=True (--resume) or "
                               "choose another output directory")
@@ -759,8 +797,9 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
                              lr=lr, **config_overrides)
         lr = None  # the config has it
     cfg = _train_pipeline_config(config, dataset_root, repo_id, out_dir, steps, batch_size, seed,
-                                 save_every, log_every, num_workers)
-    dataset = open_dataset(repo_id, dataset_root, config, fast_chunks=fast_chunks, action_frame=action_frame)
+                                 save_every, log_every, num_workers, augment=augment)
+    dataset = open_dataset(repo_id, dataset_root, config, fast_chunks=fast_chunks, action_frame=action_frame,
+                           augment=augment)
 
     policy = make_policy(cfg=config, ds_meta=dataset.meta)  # loads the weights when resuming
     if resume_dir is not None:
@@ -810,7 +849,7 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     out_dir.mkdir(parents=True, exist_ok=True)
     settings = json.loads(settings_path.read_text()) if settings_path.is_file() else {
         "method": method, "dataset": str(dataset_root), "seed": seed, "batch_size": batch_size,
-        "hold_after_end": hold_after_end, "action_frame": action_frame}
+        "hold_after_end": hold_after_end, "action_frame": action_frame, "augment": augment}
     schedule = settings.setdefault("lr_schedule", [])
     current = sorted({float(g["lr"]) for g in optimizer.param_groups})
     if not schedule or schedule[-1]["lr"] != current:

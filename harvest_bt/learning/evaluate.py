@@ -56,6 +56,11 @@ log = logging.getLogger("harvest_bt.evaluate")
 
 #: the evaluation layouts, in the order they are run (drivers/sim/layouts.py)
 EVAL_LAYOUTS = ("sparse", "moderate", "dense", "clustered")
+#: the occlusion experiment's layouts (every fruit behind exactly 0, 1, 2, 3 front leaves): Table II by
+#: level with every level populated, where the protocol's layouts give few heavily occluded attempts
+OCCLUSION_LAYOUTS = ("occlusion-0", "occlusion-1", "occlusion-2", "occlusion-3")
+#: the layout sets ``--layouts`` names
+LAYOUT_SETS = {"protocol": EVAL_LAYOUTS, "occlusion": OCCLUSION_LAYOUTS}
 DEMONSTRATOR = "demonstrator"
 DASH = "—"
 
@@ -160,6 +165,25 @@ def parse_seeds(text: str) -> list[int]:
     if len(set(seeds)) != len(seeds):
         raise ValueError(f"--seed: {text!r} repeats a seed")
     return seeds
+
+
+def parse_layouts(text: str) -> tuple[str, ...]:
+    """``"protocol"`` (the paper's four), ``"occlusion"`` (the occlusion experiment's four) or named
+    layouts ``"dense,occlusion-3"`` → the layout names in order; one-line ValueError naming the bad part."""
+    from harvest_bt.drivers.sim.layouts import list_layouts
+
+    text = str(text).strip()
+    if text in LAYOUT_SETS:
+        return LAYOUT_SETS[text]
+    names = tuple(part.strip() for part in text.split(","))
+    known = list_layouts()
+    for name in names:
+        if name not in known:
+            raise ValueError(f"--layouts: unknown layout {name!r} (sets: {', '.join(LAYOUT_SETS)}; "
+                             f"layouts: {', '.join(known)})")
+    if len(set(names)) != len(names):
+        raise ValueError(f"--layouts: {text!r} repeats a layout")
+    return names
 
 
 def policy_config(spec: str | os.PathLike | None) -> dict[str, Any]:
@@ -392,17 +416,22 @@ def write_tables(methods: dict[str, MethodResult], out_dir: Path, cases: int, ex
              ("table1_md", "table1_csv", "table1_json", "table1_png", "table2_md", "table2_csv", "table2_json",
               "table2_png")}
     rows1 = table1_rows(methods, cases)
-    _write_text_atomic(files["table1_md"], "# Table I: harvesting performance\n\n" + table1_markdown(methods, cases))
+    extra = extra or {}
+    where = (f"Layouts {', '.join(extra['layouts'])}; seed {seed_text(extra.get('seed', 0))}.\n\n"
+             if extra.get("layouts") else "")
+    _write_text_atomic(files["table1_md"], "# Table I: harvesting performance\n\n" + where
+                       + table1_markdown(methods, cases))
     _write_text_atomic(files["table1_csv"], _csv(rows1, ["method", "status", "success_rate", "approach_rate",
                                                          "mean_cycle_time_s", "attempts", "successes", "cases",
                                                          "failure_reasons", "error", "spec", "policy"]))
-    _write_text_atomic(files["table1_json"], json.dumps({"cases": cases, **(extra or {}), "methods": rows1},
+    _write_text_atomic(files["table1_json"], json.dumps({"cases": cases, **extra, "methods": rows1},
                                                         indent=1, ensure_ascii=False))
     rows2 = table2_rows(methods)
-    _write_text_atomic(files["table2_md"], "# Table II: by occlusion index φ\n\n" + table2_markdown(methods))
+    _write_text_atomic(files["table2_md"], "# Table II: by occlusion index φ\n\n" + where + table2_markdown(methods))
     _write_text_atomic(files["table2_csv"], _csv(rows2, ["method", "status", "phi_range", "attempts", "successes",
                                                          "success_rate", "approach_rate", "mean_cycle_time_s"]))
-    _write_text_atomic(files["table2_json"], json.dumps({"bins": [list(b) for b in PHI_BINS], "rows": rows2},
+    _write_text_atomic(files["table2_json"], json.dumps({**extra, "bins": [list(b) for b in PHI_BINS],
+                                                         "rows": rows2},
                                                         indent=1, ensure_ascii=False))
     names = list(methods)
     bar_chart(files["table1_png"], "Table I: success and approach success (%)", names,
@@ -431,7 +460,7 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
              tree: str = "harvest",
              progress: bool = True, profile: str = "sim", max_rounds: int = 4, dumps: bool = False,
              trees: list[str] | None = None, params: dict[str, Any] | None = None,
-             max_ticks: int = 200_000) -> EvalReport:
+             max_ticks: int = 200_000, layouts: Sequence[str] = EVAL_LAYOUTS) -> EvalReport:
     """Evaluate each method on ``cases`` attempts over the preset layouts; write the tables (see the module doc).
 
     ``methods``: name → ``None``/``"demonstrator"`` (scripted demonstrator) or an ACT checkpoint path.
@@ -439,7 +468,8 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     (round 0 uses it, later rounds derive theirs from it); a list of seeds pools their layouts.
     ``max_rounds``: passes over the 4 presets at most. ``dumps``: also write each episode's run dumps
     (ticks.jsonl, replay.html, trace.npz, overlays; large). ``params``: tree parameter overrides
-    (``max_attempts`` is set per episode). A method that crashes is recorded as failed and the
+    (``max_attempts`` is set per episode). ``layouts``: the named layouts of a round, in order (default
+    the protocol's four; :data:`OCCLUSION_LAYOUTS` for the occlusion experiment). A method that crashes is recorded as failed and the
     others still run. Ctrl-C stops after writing what was done (``interrupted=True``).
     """
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -459,6 +489,9 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     if not seeds or any(s < 0 for s in seeds):
         raise ValueError(f"seed must be ≥ 0 (one or several), got {seed}")
     seed_value: int | list[int] = seeds[0] if len(seeds) == 1 else seeds
+    layouts = tuple(layouts)
+    if not layouts:
+        raise ValueError("no layout to evaluate on")
     if not methods:
         raise ValueError("no method to evaluate")
     dirs = {name: _safe_dirname(name) for name in methods}
@@ -472,17 +505,17 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     overrides = {k: v for k, v in base_profile.params.items() if k in scope}
     overrides.update(params or {})
     library.build(tree, overrides=dict(overrides, max_attempts=1))  # bad overrides fail here, before any run
-    plan = episode_plan(seeds, max_rounds)
+    plan = episode_plan(seeds, max_rounds, layouts)
     results = {name: MethodResult(name=name, spec=None if spec is None else str(spec)) for name, spec in methods.items()}
     out_dir.mkdir(parents=True, exist_ok=True)
     settings = {"cases": cases, "seed": seed_value, "tree": tree, "profile": base_profile.name,
-                "max_rounds": max_rounds, "layouts": list(EVAL_LAYOUTS), "overrides": _jsonable(overrides),
+                "max_rounds": max_rounds, "layouts": list(layouts), "overrides": _jsonable(overrides),
                 "methods": {n: results[n].spec for n in methods}}
     report = EvalReport(methods=results, cases=cases, seed=seed_value, out_dir=out_dir)
 
     def write_all(current: str | None = None) -> None:
         report.wall_s = time.perf_counter() - t_start
-        report.files.update(write_tables(results, out_dir, cases, extra={"seed": seed_value, "tree": tree}))
+        report.files.update(write_tables(results, out_dir, cases, extra={"seed": seed_value, "tree": tree, "layouts": list(layouts)}))
         state = dict(settings, plan=plan, wall_s=round(report.wall_s, 2), interrupted=report.interrupted,
                      running=current, status={n: {"attempts": len(m.attempts), "episodes": len(m.episodes),
                                                   "error": m.error} for n, m in results.items()})
@@ -584,7 +617,7 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
                 write_all(current=name)
             m.wall_s = time.perf_counter() - t_method
             if not m.failed and len(m.attempts) < cases:
-                say(f"{name}: only {len(m.attempts)} of {cases} cases in {max_rounds} round(s) over the presets")
+                say(f"{name}: only {len(m.attempts)} of {cases} cases in {max_rounds} round(s) over the layouts")
             bar.update(max(0, cases - min(cases, len(m.attempts))))  # the bar counts a method's cases as done
     except KeyboardInterrupt:
         report.interrupted = True
