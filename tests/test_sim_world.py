@@ -292,10 +292,10 @@ def test_a_naive_straight_approach_harvests_most_preset_fruits():
     """Each of the 25 preset fruits from a fresh reset: straight in from 15 cm, close, pull back.
     Leaf-occluded fruits are sometimes knocked off by a leaf pressed onto them (the paper's failure
     mode (b)); the free ones always come off in the gripper."""
-    from harvest_bt.drivers.sim.layouts import list_layouts
+    from harvest_bt.drivers.sim.layouts import PRESETS
 
     results = []
-    for name in list_layouts():
+    for name in PRESETS:
         world = SimWorld(preset(name))
         for f in world.layout.fruits:
             world.reset()
