@@ -359,7 +359,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "themselves; n: variant n of each preset); several (0,2,6-8) pool their layouts")
     p.add_argument("--layouts", default="protocol",
                    help="protocol (the paper's four: sparse, moderate, dense, clustered), occlusion (the occlusion "
-                        "experiment: occlusion-0..3, every fruit behind 0-3 front leaves) or layout names, comma-separated")
+                        "experiment: occlusion-0..3, every fruit behind 0, 1, 2 or 4 front leaves) or layout names, "
+                        "comma-separated")
     p.add_argument("--tree", default="harvest")
     p.add_argument("--out", default="runs/eval")
     p.set_defaults(func=cmd_eval)

@@ -785,8 +785,8 @@ def generate_layout(seed: int, n_fruits: int = 6, leaf_density: float = 0.35, *,
       2: ≈ 0.5–0.75; 3: ≈ 0.75–1, a window between leaves), plus round(2 + 10·leaf_density) + one per
       branch decorative leaves on the branches that cover no fruit in the home view.
     - ``front_leaves`` ∈ {0, …, 4}: every fruit gets exactly that many front leaves instead of the
-      binomial draw (4: a small window between them) (the occlusion experiment's layouts, :data:`OCCLUSION_LAYOUTS`); ``leaf_density``
-      then only sets the number of decorative leaves.
+      binomial draw (4: a small window between them), as in the occlusion experiment's layouts
+      (:data:`OCCLUSION_LAYOUTS`); ``leaf_density`` then only sets the number of decorative leaves.
     - ``cluster`` ∈ [0, 1]: probability that the next fruit hangs from the same branch as the previous
       one, just behind it (up to 3 per branch): occlusion by a neighbouring fruit.
     - ``pull_force``: the magnet's hold (N), the same for every fruit as in the paper.
@@ -860,6 +860,12 @@ PRESETS: dict[str, Callable[[], Layout]] = {"sparse": sparse, "moderate": modera
                                              "clustered": clustered}
 
 
+#: What k front leaves per fruit give (ground-truth φ of the whole outline from the home view; the
+#: pipeline's φ of eq. 7, on the detector's mask and the depth image, reads lower).
+FRONT_LEAVES_GIVE = ("φ ≈ 0", "φ ≈ 0.25–0.5", "φ ≈ 0.5–0.75", "φ ≈ 0.75–1, the fruit seen through a window",
+                     "φ ≈ 0.75–1 with a third or less of the fruit visible through a small window")
+
+
 def _occlusion_layout(level: int) -> Callable[[], Layout]:
     name = f"occlusion-{level}"
     params = PRESET_PARAMS[name]
@@ -876,11 +882,6 @@ def _occlusion_layout(level: int) -> Callable[[], Layout]:
                      "occlusion``), not one of the paper's protocol layouts.")
     return build
 
-
-#: What k front leaves per fruit give (ground-truth φ of the whole outline from the home view; the
-#: pipeline's φ of eq. 7, on the detector's mask and the depth image, reads lower).
-FRONT_LEAVES_GIVE = ("φ ≈ 0", "φ ≈ 0.25–0.5", "φ ≈ 0.5–0.75", "φ ≈ 0.75–1, the fruit seen through a window",
-                     "φ ≈ 0.75–1 with a third or less of the fruit visible through a small window")
 
 #: The occlusion experiment's layouts, light to heavy: name → a function building it (0, 1, 2 and 4
 #: front leaves per fruit: with 3, the pipeline's φ at selection stays below 0.75 for most fruits).

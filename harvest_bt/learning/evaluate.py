@@ -50,15 +50,16 @@ from typing import Any
 
 import numpy as np
 
+from harvest_bt.drivers.sim import layouts as sim_layouts
 from harvest_bt.metrics import PHI_BINS, summarise
 
 log = logging.getLogger("harvest_bt.evaluate")
 
 #: the evaluation layouts, in the order they are run (drivers/sim/layouts.py)
 EVAL_LAYOUTS = ("sparse", "moderate", "dense", "clustered")
-#: the occlusion experiment's layouts (every fruit behind exactly 0, 1, 2, 3 front leaves): Table II by
+#: the occlusion experiment's layouts (every fruit behind exactly 0, 1, 2 or 4 front leaves): Table II by
 #: level with every level populated, where the protocol's layouts give few heavily occluded attempts
-OCCLUSION_LAYOUTS = ("occlusion-0", "occlusion-1", "occlusion-2", "occlusion-3")
+OCCLUSION_LAYOUTS = tuple(sim_layouts.OCCLUSION_LAYOUTS)
 #: the layout sets ``--layouts`` names
 LAYOUT_SETS = {"protocol": EVAL_LAYOUTS, "occlusion": OCCLUSION_LAYOUTS}
 DEMONSTRATOR = "demonstrator"
@@ -170,13 +171,11 @@ def parse_seeds(text: str) -> list[int]:
 def parse_layouts(text: str) -> tuple[str, ...]:
     """``"protocol"`` (the paper's four), ``"occlusion"`` (the occlusion experiment's four) or named
     layouts ``"dense,occlusion-3"`` → the layout names in order; one-line ValueError naming the bad part."""
-    from harvest_bt.drivers.sim.layouts import list_layouts
-
     text = str(text).strip()
     if text in LAYOUT_SETS:
         return LAYOUT_SETS[text]
     names = tuple(part.strip() for part in text.split(","))
-    known = list_layouts()
+    known = sim_layouts.list_layouts()
     for name in names:
         if name not in known:
             raise ValueError(f"--layouts: unknown layout {name!r} (sets: {', '.join(LAYOUT_SETS)}; "
@@ -469,8 +468,8 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     ``max_rounds``: passes over the 4 presets at most. ``dumps``: also write each episode's run dumps
     (ticks.jsonl, replay.html, trace.npz, overlays; large). ``params``: tree parameter overrides
     (``max_attempts`` is set per episode). ``layouts``: the named layouts of a round, in order (default
-    the protocol's four; :data:`OCCLUSION_LAYOUTS` for the occlusion experiment). A method that crashes is recorded as failed and the
-    others still run. Ctrl-C stops after writing what was done (``interrupted=True``).
+    the protocol's four; :data:`OCCLUSION_LAYOUTS` for the occlusion experiment). A method that
+    crashes is recorded as failed and the others still run. Ctrl-C stops after writing what was done (``interrupted=True``).
     """
     os.environ.setdefault("MUJOCO_GL", "egl")
     from tqdm import tqdm
@@ -515,7 +514,8 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
 
     def write_all(current: str | None = None) -> None:
         report.wall_s = time.perf_counter() - t_start
-        report.files.update(write_tables(results, out_dir, cases, extra={"seed": seed_value, "tree": tree, "layouts": list(layouts)}))
+        report.files.update(write_tables(results, out_dir, cases,
+                                         extra={"seed": seed_value, "tree": tree, "layouts": list(layouts)}))
         state = dict(settings, plan=plan, wall_s=round(report.wall_s, 2), interrupted=report.interrupted,
                      running=current, status={n: {"attempts": len(m.attempts), "episodes": len(m.episodes),
                                                   "error": m.error} for n, m in results.items()})
