@@ -46,7 +46,11 @@ class ScriptedDemonstrator:
     ``standoff`` is the pre-grasp distance before the harvest point; ``grasp_depth`` how far past the
     harvest point (into the fruit body, along the axis) the TCP goes before closing, about the fruit
     radius; ``align_tolerance`` the lateral error under which the gripper comes in; ``noise`` the
-    standard deviation of a per-action displacement error (m), as a hand would make.
+    standard deviation of a per-action displacement error (m), as a hand would make. Within
+    ``turn_zone`` (m) of the grasp point the hand keeps its orientation: a person lines the hand up on
+    the way in and does not twist it among the leaves, where the turning fingers push the fruit off
+    its stem (what knocked it off when the demonstrator took over from a learned policy that had come
+    in with its hand 10–20° off, :mod:`harvest_bt.learning.handover`); 0 turns it anywhere.
     """
 
     name = "scripted-demonstrator"
@@ -55,12 +59,13 @@ class ScriptedDemonstrator:
                  rot_speed: float = 0.8, final_speed: float = 0.03, slow_zone: float = 0.08,
                  standoff: float = 0.10, grasp_depth: float = 0.035,
                  align_tolerance: float = 0.01, close_tolerance: float = 0.006, noise: float = 0.0,
-                 seed: int | None = None) -> None:
+                 turn_zone: float = 0.0, seed: int | None = None) -> None:
         self.chunk_size, self.control_rate = chunk_size, control_rate
         self.step, self.rot_step = speed / control_rate, rot_speed / control_rate
         self.final_step, self.slow_zone = final_speed / control_rate, slow_zone
         self.standoff, self.grasp_depth = standoff, grasp_depth
         self.align_tolerance, self.close_tolerance, self.noise = align_tolerance, close_tolerance, noise
+        self.turn_zone = turn_zone
         self.seed = seed
         self.rng = np.random.default_rng(seed)
 
@@ -87,7 +92,7 @@ class ScriptedDemonstrator:
             delta = np.zeros(3) if closing else self._towards(p, target, step)
             if self.noise > 0 and not closing:
                 delta = delta + self.rng.normal(0.0, self.noise, 3)
-            d_rot = self._rotation_towards(R, R_goal)
+            d_rot = self._rotation_towards(R, R_goal) if np.linalg.norm(goal - p) > self.turn_zone else np.zeros(3)
             chunk[i, :3], chunk[i, 3:6], chunk[i, 6] = delta, d_rot, 0.0 if closing else 1.0
             p = p + delta
             R = rotvec_to_matrix(d_rot) @ R

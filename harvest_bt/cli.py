@@ -189,13 +189,42 @@ def cmd_collect(args: argparse.Namespace) -> int:
     options = {"overwrite": args.overwrite, "masks": not args.no_masks}
     if args.image_shape:
         options["image_shape"] = tuple(args.image_shape)
+    if args.learner:
+        options["learner"] = args.learner
+    if args.handover:
+        if not args.learner:
+            raise UsageError("--handover needs --learner (the policy that drives until the handover)")
+        options["handover"] = _step_range(args.handover)
     try:
         report = collect(Path(args.out), args.episodes, seed=args.seed, resume=not args.no_resume,
                          progress=True, **options)
-    except (FileExistsError, ValueError) as err:
+    except (FileExistsError, FileNotFoundError, ValueError) as err:
         raise UsageError(str(err)) from err
     print(report.format())
     return 130 if report.interrupted else (0 if report.complete else EXIT_FAULT)
+
+
+def _step_range(text: str) -> tuple[int, int]:
+    """``FIRST:LAST`` (or one number) as a (first, last) step range; a UsageError naming the value."""
+    parts = text.split(":")
+    try:
+        first, last = (int(parts[0]), int(parts[-1])) if len(parts) <= 2 else (None, None)
+    except ValueError:
+        first = None
+    if first is None:
+        raise UsageError(f"--handover {text!r}: expected FIRST:LAST executed steps, e.g. 12:72")
+    return first, last
+
+
+def cmd_merge_datasets(args: argparse.Namespace) -> int:
+    from harvest_bt.learning.merge import merge_datasets
+
+    try:
+        report = merge_datasets([Path(d) for d in args.datasets], Path(args.out))
+    except (FileExistsError, FileNotFoundError, ValueError) as err:
+        raise UsageError(str(err)) from err
+    print(report)
+    return 0
 
 
 def cmd_train_policy(args: argparse.Namespace) -> int:
@@ -206,7 +235,7 @@ def cmd_train_policy(args: argparse.Namespace) -> int:
                            steps=args.steps, batch_size=args.batch_size, seed=args.seed,
                            save_every=args.save_every, resume=args.resume, progress=True,
                            hold_after_end=not args.mask_padding, lr=args.lr,
-                           action_frame=args.action_frame, augment=args.augment)
+                           action_frame=args.action_frame, augment=args.augment, init_from=args.init_from)
     except (FileExistsError, FileNotFoundError, ValueError) as err:
         raise UsageError(str(err)) from err
     print(report.summary())
@@ -320,7 +349,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--image-shape", type=int, nargs=2, metavar=("H", "W"), help="recorded image size (default 96 128)")
     p.add_argument("--no-masks", action="store_true",
                    help="do not record the fruit-mask image (observation.images.masks, the act-mask baseline's input)")
+    p.add_argument("--learner", metavar="CHECKPOINT",
+                   help="recovery demonstrations: this policy drives each attempt until the handover, the "
+                        "demonstrator finishes it, and only the demonstrator's part is kept")
+    p.add_argument("--handover", metavar="FIRST:LAST",
+                   help="with --learner: the executed action at which the demonstrator takes over, drawn per try "
+                        "(default 12:72, 1 to 6 s at 12 Hz)")
     p.set_defaults(func=cmd_collect)
+
+    p = sub.add_parser("merge-datasets", help="merge collected datasets into one (LeRobot's aggregate_datasets)")
+    p.add_argument("datasets", nargs="+", help="dataset directories (harvest-bt collect), same features and fps")
+    p.add_argument("--out", required=True, help="the merged dataset's directory (must not exist)")
+    p.set_defaults(func=cmd_merge_datasets)
 
     p = sub.add_parser("train-policy", help="train a policy through LeRobot on collected demonstrations")
     p.add_argument("--dataset", required=True, help="the LeRobotDataset directory (harvest-bt collect)")
@@ -336,12 +376,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mask-padding", action="store_true",
                    help="mask the chunk steps past an episode's end out of the loss (LeRobot's default) instead of "
                         "training them as the held last action")
-    p.add_argument("--action-frame", choices=("step", "chunk"), default="step",
+    p.add_argument("--action-frame", choices=("step", "chunk"), default=None,
                    help="learn each chunk entry relative to the step before (step, default: the per-step "
                         "actions as recorded) or to the pose at the query (chunk); a resume keeps the run's")
     p.add_argument("--augment", action="store_true",
                    help="LeRobot's image augmentation on the training images (colour, sharpness, ±5° ±5%% affine); "
                         "a resume keeps the run's")
+    p.add_argument("--init-from", metavar="CHECKPOINT",
+                   help="fine-tune: start a new run from this checkpoint's weights, config and normalisation "
+                        "(e.g. on demonstrations merged with recovery demonstrations); pair with a low --lr")
     p.set_defaults(func=cmd_train_policy)
 
     p = sub.add_parser("export-policy", help="write a compact (fp16) copy of a policy checkpoint, for shipping")

@@ -430,3 +430,34 @@ def test_augmented_training_uses_lerobots_transforms_and_a_resume_keeps_them(dat
               resume=True)
     recorded = json.loads((out / "checkpoints/last/pretrained_model/train_config.json").read_text())
     assert recorded["dataset"]["image_transforms"]["enable"] is True
+
+
+def test_fine_tuning_starts_from_a_checkpoints_weights_and_normalisation(dataset, trained, tmp_path):
+    from safetensors.torch import load_file
+
+    other = make_dataset(tmp_path / "other", episodes=2, seed=5)  # other harvest points: other stats
+    out = tmp_path / "tuned"
+    report = act.train(other, REPO, out, steps=2, batch_size=4, save_every=2, log_every=1, progress=False,
+                       init_from=trained.checkpoint, lr=1e-5)
+    assert (report.start_step, report.step, report.optimizer_steps) == (0, 2, 2)
+    groups = json.loads((out / "checkpoints/last/training_state/optimizer_param_groups.json").read_text())
+    assert {g["lr"] for g in groups} == {1e-5}
+    settings = json.loads((out / act.TRAIN_SETTINGS_FILE).read_text())
+    assert settings["init_from"] == str(trained.checkpoint) and settings["dataset"] == str(other.resolve())
+    # the normalisation the weights were trained with, not the new dataset's
+    stats = "policy_preprocessor_step_3_normalizer_processor.safetensors"
+    source, tuned = load_file(str(trained.checkpoint / stats)), load_file(str(report.checkpoint / stats))
+    key = f"{act.ENV_KEY}.mean"
+    torch.testing.assert_close(tuned[key], source[key], rtol=0, atol=0)
+    # the weights moved from the source's, a little (2 steps at 1e-5), not from a fresh initialisation
+    a, b = load_file(str(trained.checkpoint / "model.safetensors")), load_file(str(report.checkpoint / "model.safetensors"))
+    moved = max(float((a[k].float() - b[k].float()).abs().max()) for k in a)
+    assert 0 < moved < 1e-3
+    # a resume stays on its dataset; a fine-tune keeps the checkpoint's action frame
+    with pytest.raises(ValueError, match="was trained on"):
+        act.train(dataset, REPO, out, steps=4, progress=False, resume=True)
+    with pytest.raises(ValueError, match="init_from starts a new run"):
+        act.train(other, REPO, out, steps=4, progress=False, resume=True, init_from=trained.checkpoint)
+    with pytest.raises(ValueError, match="action frame"):
+        act.train(other, REPO, tmp_path / "chunky", steps=2, progress=False, init_from=trained.checkpoint,
+                  action_frame="chunk")

@@ -59,3 +59,22 @@ def test_noise_is_seeded():
     b = ScriptedDemonstrator(noise=0.002, seed=3).predict(None, ee_state(HOME, R_HOME, 1), harvest_point_state(P, HOME, True, 1))
     c = ScriptedDemonstrator(noise=0.002, seed=4).predict(None, ee_state(HOME, R_HOME, 1), harvest_point_state(P, HOME, True, 1))
     assert np.array_equal(a, b) and not np.array_equal(a, c)
+
+
+def test_within_the_turn_zone_the_hand_keeps_its_orientation():
+    P = np.array([0.70, 0.15, 0.55])
+    axis = approach_axis(P)
+    R_off = rotvec_to_matrix(np.array([0.0, 0.0, np.radians(15.0)])) @ grasp_orientation(axis)  # 15° of yaw
+    near = P - 0.01 * axis  # 1 cm before the harvest point: 4.5 cm from the grasp point, on the line
+    e_t = harvest_point_state(P, near, True, 0.9)
+    turning = ScriptedDemonstrator().predict(None, ee_state(near, R_off, 1.0), e_t)
+    assert np.linalg.norm(turning[0, 3:6]) > 0.01  # without a zone it turns there
+    held = ScriptedDemonstrator(turn_zone=0.08).predict(None, ee_state(near, R_off, 1.0), e_t)
+    assert np.all(held[:, 3:6] == 0.0)
+    assert np.allclose(held[:, :3], turning[:, :3])  # the same way in, and the same close
+    far = P - 0.25 * axis
+    chunk = ScriptedDemonstrator(turn_zone=0.08, rot_speed=0.2).predict(None, ee_state(far, R_off, 1.0),
+                                                                         harvest_point_state(P, far, True, 0.9))
+    turned = np.linalg.norm(chunk[:, 3:6], axis=1)
+    assert np.isclose(turned[0], 0.2 / 12.0)  # 0.2 rad/s at 12 Hz while far
+    assert np.isclose(turned.sum(), np.radians(15.0), atol=1e-6)  # and all of the 15° before the zone

@@ -85,7 +85,7 @@ import numpy as np
 
 # The dataset schema (DESIGN §8) and the one downscale shared by the recorder and the policy driver.
 from .action_frames import (DEFAULT_ACTION_FRAME, check_action_frame, chunk_targets, episode_poses,
-                            write_policy_meta)
+                            read_action_frame, write_policy_meta)
 from .features import ACTION_KEY, ENV_KEY, IMAGE_KEY, MASK_KEY, STATE_KEY, downscale
 
 log = logging.getLogger(__name__)
@@ -719,7 +719,8 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
           steps: int = 10_000, batch_size: int = 8, lr: float | None = None, seed: int = 0,
           save_every: int = 1_000, log_every: int = 100, resume: bool = False, progress: bool = True,
           num_workers: int = 0, min_std: float = 1e-6, fast_chunks: bool = True, hold_after_end: bool = True,
-          action_frame: str = DEFAULT_ACTION_FRAME, augment: bool = False, **config_overrides) -> TrainReport:
+          action_frame: str | None = None, augment: bool = False, init_from: str | Path | None = None,
+          **config_overrides) -> TrainReport:
     """Train an ACT policy for ``method`` on the LeRobotDataset at ``dataset_root`` (on CPU).
 
     Checkpoints (LeRobot layout, see the module doc) every ``save_every`` steps and after the last;
@@ -738,12 +739,18 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     last action held — LeRobot copies that action there and masks it out of the loss
     (``action_is_pad``); here the mask is cleared (see :data:`HOLD_AFTER_END_WHY`). It is saved in
     ``OUT/harvest_bt_train.json``, and a resume keeps the run's setting.
-    ``action_frame`` (:mod:`.action_frames`): "step" (default) learns the recorded per-step
+    ``action_frame`` (:mod:`.action_frames`): "step" (default, None) learns the recorded per-step
     displacements, "chunk" every chunk entry relative to the commanded pose at the query; saved in
     ``harvest_bt_train.json`` (a resume keeps it) and with every checkpoint
     (:data:`~.action_frames.POLICY_META_FILE`), where the policy driver reads it.
     ``augment`` turns on LeRobot's image augmentation (:func:`image_augmentation`) for the training
     images; saved in ``harvest_bt_train.json`` and LeRobot's ``train_config.json`` (a resume keeps it).
+    ``init_from`` (a checkpoint, as :func:`resolve_pretrained_dir` takes it) fine-tunes: a new run from
+    step 0 that starts from that checkpoint's weights, config, action frame and processors — its
+    normalisation statistics, which the weights were trained with, not the new dataset's — with a
+    fresh optimizer at ``lr`` (default: the checkpoint's); e.g. on a merge of the original
+    demonstrations and recovery demonstrations (:mod:`.handover`). A resume of a run trained on
+    another dataset is refused.
     Deterministic for a seed on CPU as far as torch is (single process data loading by default).
     """
     import torch
@@ -768,29 +775,48 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     if steps < 1 or batch_size < 1:
         raise ValueError(f"steps and batch_size must be ≥ 1, got {steps} and {batch_size}")
 
-    resume_dir = None
+    resume_dir = init_dir = None
     settings_path = out_dir / TRAIN_SETTINGS_FILE
+    if resume and init_from is not None:
+        raise ValueError("init_from starts a new run from a checkpoint's weights; a resume continues its own run")
     if resume:
         resume_dir = last_checkpoint(out_dir)
         if resume_dir is None:
             raise FileNotFoundError(f"nothing to resume: {out_dir}/checkpoints/last does not exist")
         # runs from before this file existed masked the padding as LeRobot does, per-step actions
         previous = json.loads(settings_path.read_text()) if settings_path.is_file() else {}
+        if previous.get("dataset") not in (None, str(dataset_root)):
+            raise ValueError(f"{out_dir} was trained on {previous['dataset']}, not {dataset_root}: resume it on that "
+                             f"dataset, or start a new run from its checkpoint with init_from (--init-from)")
         hold_after_end = bool(previous.get("hold_after_end", False))
         action_frame = previous.get("action_frame", "step")
         augment = bool(previous.get("augment", False))
     elif last_checkpoint(out_dir) is not None:
         raise FileExistsError(f"{out_dir} already holds checkpoints: pass resume=True (--resume) or "
                               "choose another output directory")
-    check_action_frame(action_frame)
+    if init_from is not None:
+        init_dir = resolve_pretrained_dir(init_from)
+        frame = read_action_frame(init_dir)
+        if action_frame not in (None, frame):
+            raise ValueError(f"{init_dir} predicts in the {frame!r} action frame; a fine-tune keeps it "
+                             f"(action_frame {action_frame!r} given)")
+        action_frame = frame
+    action_frame = check_action_frame(action_frame or DEFAULT_ACTION_FRAME)
 
     _set_seed(seed)
     meta = LeRobotDatasetMetadata(repo_id, root=dataset_root)
-    if resume_dir is not None:
-        config = PreTrainedConfig.from_pretrained(resume_dir / PRETRAINED_MODEL_DIR)
+    source_dir = resume_dir / PRETRAINED_MODEL_DIR if resume_dir is not None else init_dir
+    if source_dir is not None:
+        config = PreTrainedConfig.from_pretrained(source_dir)
         config.device = "cpu"
-        config.pretrained_path = resume_dir / PRETRAINED_MODEL_DIR
+        config.pretrained_path = source_dir
         method = method_of(config)
+        if init_dir is not None and lr is not None:  # a fresh optimizer: every group at lr, as a resume sets it
+            if lr <= 0:
+                raise ValueError(f"lr must be > 0, got {lr}")
+            config.optimizer_lr, lr = float(lr), None
+            if hasattr(config, "optimizer_lr_backbone"):
+                config.optimizer_lr_backbone = config.optimizer_lr
     else:
         config = make_config(method, meta, chunk_size=config_overrides.pop("chunk_size", None),
                              n_action_steps=config_overrides.pop("n_action_steps", None), device="cpu",
@@ -801,10 +827,10 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     dataset = open_dataset(repo_id, dataset_root, config, fast_chunks=fast_chunks, action_frame=action_frame,
                            augment=augment)
 
-    policy = make_policy(cfg=config, ds_meta=dataset.meta)  # loads the weights when resuming
-    if resume_dir is not None:
+    policy = make_policy(cfg=config, ds_meta=dataset.meta)  # loads the weights when resuming or fine-tuning
+    if source_dir is not None:
         preprocessor, postprocessor = make_pre_post_processors(
-            config, pretrained_path=str(resume_dir / PRETRAINED_MODEL_DIR),
+            config, pretrained_path=str(source_dir),
             preprocessor_overrides={"device_processor": {"device": "cpu"}})
     else:
         from lerobot.configs.types import NormalizationMode
@@ -849,7 +875,8 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     out_dir.mkdir(parents=True, exist_ok=True)
     settings = json.loads(settings_path.read_text()) if settings_path.is_file() else {
         "method": method, "dataset": str(dataset_root), "seed": seed, "batch_size": batch_size,
-        "hold_after_end": hold_after_end, "action_frame": action_frame, "augment": augment}
+        "hold_after_end": hold_after_end, "action_frame": action_frame, "augment": augment,
+        **({"init_from": str(init_dir)} if init_dir is not None else {})}
     schedule = settings.setdefault("lr_schedule", [])
     current = sorted({float(g["lr"]) for g in optimizer.param_groups})
     if not schedule or schedule[-1]["lr"] != current:

@@ -9,6 +9,12 @@ policy action (:class:`~.recorder.DemoRecorder`). The attempt becomes one LeRobo
 the referee scores it a success; failed demos are dropped and counted with their reasons. Tries go on
 until ``episodes`` are kept (or ``max_tries`` tries were made).
 
+Recovery demonstrations (``learner=CKPT``, ``harvest-bt collect --learner``): each try's attempt is
+driven by the learned policy for its first ``h`` executed actions, ``h`` drawn per try from
+``handover`` (seeded by the try), and by the demonstrator from there (:class:`~.handover.HandoverPolicy`);
+the episode kept is the demonstrator's part alone, frames ``h`` onward, when the attempt succeeds.
+Such a dataset is trained on together with ordinary demonstrations (``harvest-bt merge-datasets``).
+
 Files in ``out_dir`` besides the dataset (LeRobot ignores them):
 
 - ``collect_config.json``: what the collection was made with (seed, tree, profile, overrides,
@@ -54,6 +60,9 @@ LOG_FILE = "collect_log.jsonl"
 CHECKPOINT_FILE = "collect_checkpoint.json"
 #: dataset parts that are only ever added to between checkpoints (new files after a resume)
 _DATA_DIRS = ("data", "videos", "meta/episodes")
+#: the handover step range of recovery demonstrations: 1 to 6 s into the attempt at 12 Hz, i.e. from
+#: the first chunk's approach to the last centimetres before the close, where the learner's errors are
+DEFAULT_HANDOVER = (12, 72)
 #: the evaluation presets' generator seeds (drivers/sim/layouts.py); never used for demonstrations
 PRESET_SEEDS = frozenset({11, 23, 37, 41})
 
@@ -73,6 +82,9 @@ OPTIONS = {
     "checkpoint_every": 10,               # kept episodes between finalize/resume checkpoints
     "max_ticks": 20_000,                  # per try
     "overwrite": False,                   # with resume=False: delete an existing dataset in out_dir
+    "learner": None,                      # recovery demonstrations: a policy checkpoint that drives each
+                                          # attempt until the handover (:mod:`.handover`)
+    "handover": DEFAULT_HANDOVER,         # (first, last) executed action at which the demonstrator takes over
 }
 
 
@@ -255,9 +267,19 @@ class _Try:
     end_reason: str | None = None
     record_s: float = 0.0
     wall_s: float = 0.0
+    handover_step: int | None = None
+    learner_steps: int = 0
+    by_learner: bool | None = None  # a recovery try that failed: did it fail before the handover?
 
 
-def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], overrides: dict[str, Any]) -> _Try:
+def handover_step(seed: int, handover: tuple[int, int]) -> int:
+    """The handover step of the try seeded ``seed``: uniform in ``handover`` = (first, last), inclusive."""
+    first, last = handover
+    return int(np.random.default_rng([int(seed), 0x4A5D]).integers(first, last + 1))
+
+
+def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], overrides: dict[str, Any],
+             learner: Any = None) -> _Try:
     from harvest_bt.drivers.profiles import load_profile
     from harvest_bt.run import run_tree
 
@@ -282,6 +304,14 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
     layout = getattr(world, "layout", None)
     result.layout = getattr(layout, "name", None) or f"seed-{seed}"
     recorder = DemoRecorder(drivers, settings["image_shape"], masks=bool(settings["masks"]))
+    start = 0
+    if learner is not None:
+        from .handover import HandoverPolicy
+
+        start = result.handover_step = handover_step(seed, settings["handover"])
+        learner.reset()
+        drivers.policy = HandoverPolicy(learner, drivers.policy, start,
+                                        steps_executed=lambda: len(recorder.frames) + recorder.rejected)
     try:
         with recorder:
             report = run_tree(library, settings["tree"], drivers, out_dir=None, overrides=overrides,
@@ -292,6 +322,7 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
             renderer.close()
     result.end_reason = report.end_reason
     result.record_s = recorder.record_time_s
+    result.learner_steps = min(start, len(recorder.frames))
     if report.error is not None:
         result.reason = f"fault: {report.error.error}"
     elif not report.attempts:
@@ -304,10 +335,26 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
             result.reason = attempt.get("failure_reason") or "unknown"
         elif not recorder.frames:
             result.success, result.reason = False, "no policy action recorded"
+        elif len(recorder.frames) <= start:
+            result.success, result.reason = False, f"the learner finished before the handover at step {start}"
+    if learner is not None and result.reason is not None and result.attempt is not None:
+        result.by_learner = _failed_before(world, result.attempt, recorder.frames, start)
     if result.success:
-        result.frames = recorder.frames
+        result.frames = recorder.frames[start:]
     result.wall_s = time.perf_counter() - t0
     return result
+
+
+def _failed_before(world: Any, attempt: dict[str, Any], frames: list, start: int) -> bool | None:
+    """Whether a recovery try's target left its magnet before the demonstrator took over (the
+    learner knocked it off), from the sim's detach time; None where that cannot be told."""
+    fruit_id = attempt.get("fruit_id")
+    if world is None or fruit_id is None or not hasattr(world, "fruit_state"):
+        return None
+    detached = world.fruit_state(int(fruit_id)).detached_at
+    if detached is None:
+        return len(frames) <= start  # not knocked: failed before the handover only if it never came
+    return len(frames) <= start or detached < frames[start].stamp
 
 
 # -- the collection -------------------------------------------------------------------------------------------
@@ -326,6 +373,16 @@ def _settings(seed: int, options: dict[str, Any]) -> dict[str, Any]:
         raise ValueError("checkpoint_every must be ≥ 1")
     if settings["targets"] not in ("varied", "scheduler"):
         raise ValueError(f"targets must be 'varied' or 'scheduler', got {settings['targets']!r}")
+    handover = settings["handover"]
+    try:
+        first, last = (int(v) for v in handover)
+    except (TypeError, ValueError):
+        raise ValueError(f"handover must be (first, last) executed steps, got {handover!r}") from None
+    if not 0 <= first <= last:
+        raise ValueError(f"handover must be 0 ≤ first ≤ last, got {handover!r}")
+    settings["handover"] = (first, last)
+    if settings["learner"] is not None:
+        settings["learner"] = str(settings["learner"])
     return settings
 
 
@@ -344,7 +401,15 @@ def _identity(settings: dict[str, Any]) -> dict[str, Any]:
             "config": settings["config"] or {}, "params": settings["params"] or {}, "targets": settings["targets"],
             "image_shape": list(settings["image_shape"]), "use_videos": bool(settings["use_videos"]),
             "masks": bool(settings["masks"]),
-            "fps": FPS, "task": TASK}
+            "fps": FPS, "task": TASK, **_learner_identity(settings)}
+
+
+def _learner_identity(settings: dict[str, Any]) -> dict[str, Any]:
+    """The learner and handover range of a recovery collection (nothing for ordinary demonstrations,
+    so datasets from before recovery collection existed resume unchanged)."""
+    if settings["learner"] is None:
+        return {}
+    return {"learner": settings["learner"], "handover": list(settings["handover"])}
 
 
 def _open_dataset(out_dir: Path, settings: dict[str, Any], resume: bool):
@@ -365,7 +430,8 @@ def _open_dataset(out_dir: Path, settings: dict[str, Any], resume: bool):
         if not config_path.exists():
             raise ValueError(f"{out_dir} holds a LeRobot dataset that harvest-bt did not collect (no {CONFIG_FILE})")
         before = json.loads(config_path.read_text())
-        changed = {k: (before.get(k), v) for k, v in identity.items() if before.get(k) != v}
+        changed = {k: (before.get(k), identity.get(k)) for k in sorted(set(identity) | set(before))
+                   if before.get(k) != identity.get(k)}
         if changed:
             what = ", ".join(f"{k}: {a!r} → {b!r}" for k, (a, b) in changed.items())
             raise ValueError(f"{out_dir} was collected with other settings ({what}); resume with the same "
@@ -410,7 +476,7 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
     existing dataset is an error (``overwrite=True`` deletes it first). ``progress`` prints one line
     per try (kept or dropped and why) and, on a terminal, a tqdm bar with the kept/dropped counts. ``options``: see :data:`OPTIONS` (``image_shape``, ``use_videos``,
     ``repo_id``, ``tree``, ``profile``, ``config``, ``params``, ``trees``, ``max_tries``,
-    ``checkpoint_every``, ``max_ticks``, ``overwrite``). Ctrl-C/SIGTERM stop after finalizing the
+    ``checkpoint_every``, ``max_ticks``, ``overwrite``, ``learner``, ``handover``). Ctrl-C/SIGTERM stop after finalizing the
     dataset (the episode in progress is lost) and return with ``interrupted=True``.
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -432,6 +498,11 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
     overrides.update(settings["params"] or {})
     overrides["max_attempts"] = 1  # one attempt on one fruit per demonstration
     library.build(settings["tree"], overrides=overrides)  # bad overrides fail here, before any dataset
+    learner = None
+    if settings["learner"] is not None:  # a bad checkpoint fails here, before any dataset
+        from .policies import LeRobotPolicy
+
+        learner = LeRobotPolicy.from_checkpoint(settings["learner"])
 
     dataset, next_try, have = _open_dataset(out_dir, settings, resume)
     report = CollectReport(kept=0, dropped=0, reasons=Counter(), frames=0, wall_s=0.0, out_dir=out_dir,
@@ -448,7 +519,7 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
             while report.total_episodes < int(episodes) and report.tries < max_tries:
                 index = next_try
                 outcome = _run_try(index, episode_seed(settings["seed"], index), library, settings,
-                                   try_overrides(index, settings, overrides))
+                                   try_overrides(index, settings, overrides), learner=learner)
                 with _interrupts_deferred():
                     entry = {"try": index, "seed": outcome.seed, "layout": outcome.layout, "kept": outcome.success,
                              "reason": outcome.reason, "frames": len(outcome.frames), "end_reason": outcome.end_reason,
@@ -456,6 +527,9 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
                              "phi": (outcome.attempt or {}).get("phi"),
                              "cycle_time_s": (outcome.attempt or {}).get("cycle_time_s"),
                              "wall_s": round(outcome.wall_s, 3)}
+                    if learner is not None:
+                        entry.update(handover_step=outcome.handover_step, learner_steps=outcome.learner_steps,
+                                     failed_before_handover=outcome.by_learner)
                     if outcome.success:
                         for frame in outcome.frames:
                             dataset.add_frame(frame.to_lerobot(TASK))

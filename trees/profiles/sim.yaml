@@ -10,4 +10,5 @@ config:
   detector: {pixel_noise: 1.0, confidence: 0.95, confidence_noise: 0.02, dropout: 0.05, min_pixels: 150}
   lost_frame_rate: 0.0
   policy: {type: act, checkpoint: "shipped:hp-act"}   # harvest_bt/models/hp-act (MODEL_CARD.md); or {type: demonstrator}
-  demonstrator: {speed: 0.08, noise: 0.0}             # the scripted demonstrator's options (collect, --policy demonstrator)
+  demonstrator: {speed: 0.08, noise: 0.0, rot_speed: 0.2, turn_zone: 0.08}  # the scripted demonstrator's options
+                            # (collect, --policy demonstrator): it turns the hand slowly on the way in, never within 8 cm of the grasp

@@ -1,0 +1,157 @@
+"""Recovery demonstrations: the handover policy on hand-made chunks, and `collect --learner` in the sim
+with the shipped policy as the learner."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from harvest_bt.learning.collect import LOG_FILE, collect, handover_step
+from harvest_bt.learning.features import ENV_KEY, STATE_KEY
+from harvest_bt.learning.handover import HandoverPolicy, state_after
+from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
+
+SHAPE = (48, 64)
+
+
+def test_state_after_adds_the_displacements_and_composes_the_rotations():
+    x_t = np.array([0.3, 0.0, 0.5, 0.0, 0.0, 0.0, 1.0])
+    quarter = np.array([0.0, 0.0, np.pi / 4])  # 45° about z, twice: 90°
+    actions = np.array([[0.01, 0.0, 0.0, *quarter, 1.0], [0.0, 0.02, -0.01, *quarter, 0.0]])
+    x = state_after(x_t, actions)
+    assert np.allclose(x[:3], [0.31, 0.02, 0.49]) and x[6] == 0.0
+    assert np.allclose(rotvec_to_matrix(x[3:6]), [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-6)
+    R0 = rotvec_to_matrix(np.array([0.1, -0.2, 0.3]))  # Exp(Δr)·R: the step rotates the current pose
+    x = state_after(np.array([0, 0, 0, *matrix_to_rotvec(R0), 1.0]), actions[:1])
+    assert np.allclose(rotvec_to_matrix(x[3:6]), rotvec_to_matrix(quarter) @ R0, atol=1e-6)
+    assert np.array_equal(state_after(x_t, np.zeros((0, 7))), x_t.astype(np.float32))
+
+
+class Constant:
+    """A policy returning H copies of one action; remembers what it was asked."""
+
+    def __init__(self, action, H=100, uses_masks=False):
+        self.action, self.H, self.calls, self.uses_masks = np.asarray(action, float), H, [], uses_masks
+        self.resets = 0
+
+    def reset(self):
+        self.resets += 1
+
+    def predict(self, rgb, x_t, e_t, masks=None):
+        self.calls.append((np.array(x_t), np.array(e_t), masks))
+        return np.tile(self.action, (self.H, 1))
+
+
+def test_the_learner_drives_until_the_handover_then_the_expert_plans_from_where_it_left_the_hand():
+    learner, expert = Constant([0.001, 0, 0, 0, 0, 0, 1.0]), Constant([0, 0.002, 0, 0, 0, 0, 1.0])
+    executed = {"n": 0}
+    policy = HandoverPolicy(learner, expert, 70, steps_executed=lambda: executed["n"])
+    x_t = np.array([0.3, 0.0, 0.5, 0.0, 0.0, 0.0, 1.0])
+    P = np.array([0.6, 0.1, 0.5])
+    e_t = np.concatenate([P - x_t[:3], P, [1.0, 0.9]])
+    first = policy.predict(None, x_t, e_t)  # the handover falls inside the first chunk: 70 + 30
+    assert first.shape == (100, 7) and np.all(first[:70, 0] == 0.001) and np.all(first[70:, 1] == 0.002)
+    x_seen, e_seen, _ = expert.calls[-1]
+    assert np.allclose(x_seen[:3], [0.3 + 70 * 0.001, 0.0, 0.5], atol=1e-6)  # the pose after step 70
+    assert np.allclose(e_seen[3:6], P) and np.allclose(e_seen[:3], P - x_seen[:3], atol=1e-6)  # eq. (9) there
+    executed["n"] = 50  # the tree executed k = 50 and asks again: 20 learner steps, then the expert
+    second = policy.predict(None, state_after(x_t, first[:50]), e_t)
+    assert second.shape == (100, 7) and not policy.handed_over
+    assert np.all(second[:20, 0] == 0.001) and np.all(second[20:, 1] == 0.002)
+    assert np.allclose(expert.calls[-1][0], x_seen, atol=1e-6)  # the same handover pose
+    executed["n"] = 100
+    assert policy.handed_over and np.all(policy.predict(None, x_t, e_t)[:, 1] == 0.002)
+    assert len(learner.calls) == 2
+    policy.reset()
+    assert (learner.resets, expert.resets) == (1, 1)
+
+
+def test_a_bad_learner_chunk_is_passed_on_for_query_policy_to_refuse_and_masks_reach_the_learner():
+    expert = Constant([0, 0, 0, 0, 0, 0, 1.0])
+    bad = Constant([np.nan, 0, 0, 0, 0, 0, 1.0], uses_masks=True)
+    policy = HandoverPolicy(bad, expert, 10, steps_executed=lambda: 0)
+    assert policy.uses_masks
+    masks = np.zeros((4, 4, 3), np.uint8)
+    chunk = policy.predict(None, np.zeros(7), np.zeros(8), masks=masks)
+    assert np.isnan(chunk).any() and not expert.calls and bad.calls[0][2] is masks
+    with pytest.raises(ValueError, match="handover_step"):
+        HandoverPolicy(bad, expert, -1, steps_executed=lambda: 0)
+
+
+def test_handover_steps_are_drawn_per_try_in_the_range():
+    steps = [handover_step(s, (12, 72)) for s in range(200)]
+    assert min(steps) >= 12 and max(steps) <= 72 and len(set(steps)) > 30
+    assert steps == [handover_step(s, (12, 72)) for s in range(200)] and handover_step(5, (30, 30)) == 30
+
+
+def test_collect_with_a_learner_keeps_the_demonstrators_part_from_the_handover(tmp_path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from harvest_bt.learning.features import REPO_ID
+
+    plain, recovery = tmp_path / "plain", tmp_path / "recovery"
+    collect(plain, 1, seed=3, progress=False, image_shape=SHAPE, masks=False)
+    report = collect(recovery, 1, seed=3, progress=False, image_shape=SHAPE, masks=False,
+                     learner="shipped:hp-act", handover=(20, 20), max_tries=4)
+    assert report.kept == 1, report.reasons
+    entries = [json.loads(line) for line in (recovery / LOG_FILE).read_text().splitlines()]
+    kept = [e for e in entries if e["kept"]]
+    assert all(e["handover_step"] == 20 for e in entries)
+    assert kept[0]["learner_steps"] == 20 and kept[0]["failed_before_handover"] is None
+    for e in entries:
+        if not e["kept"] and e["reason"] == "knocked off":
+            assert isinstance(e["failed_before_handover"], bool)
+    ds_plain, ds = LeRobotDataset(REPO_ID, root=plain), LeRobotDataset(REPO_ID, root=recovery)
+    assert ds.num_frames == kept[0]["frames"]
+    first, home = ds[0][STATE_KEY].numpy(), ds_plain[0][STATE_KEY].numpy()
+    moved = np.linalg.norm(first[:3] - home[:3])  # 20 actions in, about 7 mm each at 8 cm/s
+    assert 0.05 < moved < 0.3, moved
+    assert np.allclose(ds[0][ENV_KEY].numpy()[:3], ds[0][ENV_KEY].numpy()[3:6] - first[:3], atol=1e-5)
+    config = json.loads((recovery / "collect_config.json").read_text())
+    assert config["learner"] == "shipped:hp-act" and config["handover"] == [20, 20]
+    assert "learner" not in json.loads((plain / "collect_config.json").read_text())
+    with pytest.raises(ValueError, match="other settings.*learner"):
+        collect(recovery, 2, seed=3, progress=False, image_shape=SHAPE, masks=False)
+    with pytest.raises(ValueError, match="handover must be"):
+        collect(tmp_path / "x", 1, progress=False, learner="shipped:hp-act", handover=(30, 10))
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["collect", "--episodes", "1", "--out", "{tmp}/d", "--handover", "12:72"], "--handover needs --learner"),
+    (["collect", "--episodes", "1", "--out", "{tmp}/d", "--learner", "shipped:hp-act", "--handover", "twelve"],
+     "--handover 'twelve': expected FIRST:LAST"),
+    (["collect", "--episodes", "1", "--out", "{tmp}/d", "--learner", "{tmp}/no-such-checkpoint"],
+     "ACT checkpoint not found"),
+    (["train-policy", "--dataset", "{tmp}/none", "--out", "{tmp}/t", "--init-from", "shipped:hp-act"],
+     "no LeRobotDataset"),
+])
+def test_recovery_and_fine_tuning_flags_fail_in_one_line(tmp_path, capsys, argv, says):
+    from harvest_bt.cli import main
+
+    assert main([a.replace("{tmp}", str(tmp_path)) for a in argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and says in err[0], err
+    assert not (tmp_path / "d").exists()
+
+
+def test_a_failed_recovery_try_says_whether_the_learner_or_the_demonstrator_lost_the_fruit():
+    from types import SimpleNamespace
+
+    from harvest_bt.learning.collect import _failed_before
+
+    class World:
+        def __init__(self, detached_at):
+            self.detached_at = detached_at
+
+        def fruit_state(self, fruit_id):
+            return SimpleNamespace(detached_at=self.detached_at)
+
+    frames = [SimpleNamespace(stamp=0.5 + i / 12) for i in range(40)]  # handover at frame 30: t = 3.0 s
+    attempt = {"fruit_id": 2}
+    assert _failed_before(World(2.9), attempt, frames, 30) is True    # knocked off before the handover
+    assert _failed_before(World(3.1), attempt, frames, 30) is False   # after it: the demonstrator's
+    assert _failed_before(World(None), attempt, frames, 30) is False  # not knocked, failed later
+    assert _failed_before(World(None), attempt, frames[:20], 30) is True  # the attempt ended before it
+    assert _failed_before(None, attempt, frames, 30) is None and _failed_before(World(1.0), {}, frames, 30) is None
