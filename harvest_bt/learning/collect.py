@@ -19,7 +19,9 @@ Files in ``out_dir`` besides the dataset (LeRobot ignores them):
 
 - ``collect_config.json``: what the collection was made with (seed, tree, profile, overrides,
   image shape); a resume with other settings is refused, so a dataset is one collection.
-- ``collect_log.jsonl``: one line per try: seed, layout, kept or dropped and why, fruit, φ, frames.
+- ``collect_log.jsonl``: one line per try: seed, layout, kept or dropped and why, fruit, φ, frames;
+  for recovery demonstrations also the handover step, the learner's executed steps and, for a
+  dropped try, whether it failed before the handover (the learner's doing) or after it.
 - ``collect_checkpoint.json``: the state after the last ``finalize()`` (episodes, frames, the next
   try, ``info.json``/``stats.json`` and the file list). LeRobot only writes the parquet footers in
   ``finalize()``, so collection finalizes and re-opens (``LeRobotDataset.resume``) every
@@ -336,7 +338,7 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
         elif not recorder.frames:
             result.success, result.reason = False, "no policy action recorded"
         elif len(recorder.frames) <= start:
-            result.success, result.reason = False, f"the learner finished before the handover at step {start}"
+            result.success, result.reason = False, "the learner finished before the handover"  # the step: in the log
     if learner is not None and result.reason is not None and result.attempt is not None:
         result.by_learner = _failed_before(world, result.attempt, recorder.frames, start)
     if result.success:
