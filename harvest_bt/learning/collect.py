@@ -18,7 +18,8 @@ Such a dataset is trained on together with ordinary demonstrations (``harvest-bt
 Files in ``out_dir`` besides the dataset (LeRobot ignores them):
 
 - ``collect_config.json``: what the collection was made with (seed, tree, profile, overrides,
-  image shape); a resume with other settings is refused, so a dataset is one collection.
+  image shape, the demonstrator's options); a resume with other settings is refused, so a dataset
+  is one collection.
 - ``collect_log.jsonl``: one line per try: seed, layout, kept or dropped and why, fruit, φ, frames;
   for recovery demonstrations also the handover step, the learner's executed steps and, for a
   dropped try, whether it failed before the handover (the learner's doing) or after it.
@@ -271,7 +272,7 @@ class _Try:
     wall_s: float = 0.0
     handover_step: int | None = None
     learner_steps: int = 0
-    by_learner: bool | None = None  # a recovery try that failed: did it fail before the handover?
+    failed_before_handover: bool | None = None  # for a failed recovery try
 
 
 def handover_step(seed: int, handover: tuple[int, int]) -> int:
@@ -340,7 +341,7 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
         elif len(recorder.frames) <= start:
             result.success, result.reason = False, "the learner finished before the handover"  # the step: in the log
     if learner is not None and result.reason is not None and result.attempt is not None:
-        result.by_learner = _failed_before(world, result.attempt, recorder.frames, start)
+        result.failed_before_handover = _failed_before(world, result.attempt, recorder.frames, start)
     if result.success:
         result.frames = recorder.frames[start:]
     result.wall_s = time.perf_counter() - t0
@@ -403,7 +404,7 @@ def _identity(settings: dict[str, Any]) -> dict[str, Any]:
             "config": settings["config"] or {}, "params": settings["params"] or {}, "targets": settings["targets"],
             "image_shape": list(settings["image_shape"]), "use_videos": bool(settings["use_videos"]),
             "masks": bool(settings["masks"]),
-            "fps": FPS, "task": TASK, **_learner_identity(settings)}
+            "fps": FPS, "task": TASK, "demonstrator": settings.get("demonstrator"), **_learner_identity(settings)}
 
 
 def _learner_identity(settings: dict[str, Any]) -> dict[str, Any]:
@@ -506,6 +507,9 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
 
         learner = LeRobotPolicy.from_checkpoint(settings["learner"])
 
+    # the demonstrator's options as the tries will build it (the profile's, under config overrides)
+    settings["demonstrator"] = {**(load_profile(settings["profile"]).config.get("demonstrator") or {}),
+                                **((settings["config"] or {}).get("demonstrator") or {})}
     dataset, next_try, have = _open_dataset(out_dir, settings, resume)
     report = CollectReport(kept=0, dropped=0, reasons=Counter(), frames=0, wall_s=0.0, out_dir=out_dir,
                            resumed_from=have, total_episodes=have, total_frames=int(dataset.meta.total_frames))
@@ -531,7 +535,7 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
                              "wall_s": round(outcome.wall_s, 3)}
                     if learner is not None:
                         entry.update(handover_step=outcome.handover_step, learner_steps=outcome.learner_steps,
-                                     failed_before_handover=outcome.by_learner)
+                                     failed_before_handover=outcome.failed_before_handover)
                     if outcome.success:
                         for frame in outcome.frames:
                             dataset.add_frame(frame.to_lerobot(TASK))
