@@ -186,7 +186,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_collect(args: argparse.Namespace) -> int:
     from harvest_bt.learning.collect import collect
 
-    options = {"overwrite": args.overwrite, "masks": not args.no_masks}
+    options = {"overwrite": args.overwrite, "masks": not args.no_masks, "profile": args.profile}
     if args.image_shape:
         options["image_shape"] = tuple(args.image_shape)
     if args.learner:
@@ -198,7 +198,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
     try:
         report = collect(Path(args.out), args.episodes, seed=args.seed, resume=not args.no_resume,
                          progress=True, **options)
-    except (FileExistsError, FileNotFoundError, ValueError) as err:
+    except (FileExistsError, FileNotFoundError, ValueError) as err:  # ProfileError is a ValueError
         raise UsageError(str(err)) from err
     print(report.format())
     return 130 if report.interrupted else (0 if report.complete else EXIT_FAULT)
@@ -344,6 +344,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, required=True, help="demonstrations to keep (failed ones are dropped)")
     p.add_argument("--out", required=True, help="dataset directory (resumed if it exists)")
     p.add_argument("--seed", type=int, default=0, help="seed of the generated layouts")
+    p.add_argument("--profile", default="sim",
+                   help="driver profile name or file (default: sim; its 'demonstrator' options drive the demonstrations)")
     p.add_argument("--no-resume", action="store_true", help="refuse an existing dataset instead of continuing it")
     p.add_argument("--overwrite", action="store_true", help="delete an existing dataset first")
     p.add_argument("--image-shape", type=int, nargs=2, metavar=("H", "W"), help="recorded image size (default 96 128)")

@@ -156,3 +156,23 @@ def test_a_failed_recovery_try_says_whether_the_learner_or_the_demonstrator_lost
     assert _failed_before(World(None), attempt, frames, 30) is False  # not knocked, failed later
     assert _failed_before(World(None), attempt, frames[:20], 30) is True  # the attempt ended before it
     assert _failed_before(None, attempt, frames, 30) is None and _failed_before(World(1.0), {}, frames, 30) is None
+
+
+def test_collect_takes_a_profile_file_whose_demonstrator_options_it_records(tmp_path):
+    import yaml
+
+    from harvest_bt.cli import main
+    from harvest_bt.drivers.profiles import load_profile
+
+    sim = load_profile("sim")
+    text = sim.path.read_text()
+    data = yaml.safe_load(text)
+    data["backend"] = sim.backend
+    data["config"]["demonstrator"] = {"speed": 0.08, "noise": 0.0, "rot_speed": 0.8, "turn_zone": 0.0}
+    older = tmp_path / "sim-v1.yaml"
+    older.write_text(yaml.safe_dump(data))
+    assert main(["collect", "--episodes", "1", "--out", str(tmp_path / "d"), "--seed", "3", "--profile", str(older),
+                 "--image-shape", "48", "64", "--no-masks"]) == 0
+    config = json.loads((tmp_path / "d" / "collect_config.json").read_text())
+    assert config["profile"] == str(older) and config["demonstrator"]["rot_speed"] == 0.8
+    assert main(["collect", "--episodes", "1", "--out", str(tmp_path / "e"), "--profile", str(tmp_path / "none.yaml")]) == 2
