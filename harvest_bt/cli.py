@@ -374,7 +374,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory (LeRobot checkpoint layout)")
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
     p.add_argument("--lr", type=float, default=None,
-                   help="learning rate (default 1e-4 for ACT); with --resume: the rate from the checkpoint on")
+                   help="learning rate (default 1e-4 for ACT); with --resume: the rate from the checkpoint on; "
+                        "with --init-from: the fine-tune's (default: the checkpoint's)")
     p.add_argument("--mask-padding", action="store_true",
                    help="mask the chunk steps past an episode's end out of the loss (LeRobot's default) instead of "
                         "training them as the held last action")
