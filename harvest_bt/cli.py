@@ -186,7 +186,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_collect(args: argparse.Namespace) -> int:
     from harvest_bt.learning.collect import collect
 
-    options = {"overwrite": args.overwrite, "masks": not args.no_masks, "profile": args.profile}
+    options = {"overwrite": args.overwrite, "masks": not args.no_masks, "profile": args.profile,
+               "layouts": args.layouts}
     if args.image_shape:
         options["image_shape"] = tuple(args.image_shape)
     if args.learner:
@@ -346,6 +347,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the generated layouts")
     p.add_argument("--profile", default="sim",
                    help="driver profile name or file (default: sim; its 'demonstrator' options drive the demonstrations)")
+    p.add_argument("--layouts", choices=("mixed", "fixed"), default="mixed",
+                   help="canopies of the tries: 'mixed' (default) draws each one's fruit count, leaf density and "
+                        "clustering from the range of the four evaluation layouts; 'fixed' uses the generator's "
+                        "defaults (6 fruits, leaf density 0.35, no clusters; datasets collected before 'mixed')")
     p.add_argument("--no-resume", action="store_true", help="refuse an existing dataset instead of continuing it")
     p.add_argument("--overwrite", action="store_true", help="delete an existing dataset first")
     p.add_argument("--image-shape", type=int, nargs=2, metavar=("H", "W"), help="recorded image size (default 96 128)")

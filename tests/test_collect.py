@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from harvest_bt.drivers.profiles import load_profile
+from harvest_bt.drivers.sim.layouts import mixed_canopy_params
 from harvest_bt.learning.collect import (CHECKPOINT_FILE, LOG_FILE, PRESET_SEEDS, CollectReport, collect,
                                          episode_seed)
 from harvest_bt.learning.features import (ACTION_KEY, ACTION_NAMES, DATASET_FEATURES, ENV_KEY, ENV_NAMES, FPS,
@@ -176,6 +177,10 @@ def test_collect_loads_in_lerobot_and_resumes(tmp_path):
         collect(root, 3, seed=1, progress=False, image_shape=SHAPE)
     with pytest.raises(TypeError, match="unknown option"):
         collect(root, 3, progress=False, image_shpae=SHAPE)
+    with pytest.raises(ValueError, match="layouts: 'mixed' → None"):  # collected on mixed canopies
+        collect(root, 3, seed=0, progress=False, image_shape=SHAPE, layouts="fixed")
+    with pytest.raises(ValueError, match="layouts must be 'mixed' or 'fixed', got 'jungle'"):
+        collect(root, 3, seed=0, progress=False, image_shape=SHAPE, layouts="jungle")
 
     more = collect(root, 3, seed=0, progress=False, image_shape=SHAPE)
     assert (more.kept, more.resumed_from, more.total_episodes) == (1, 2, 3)
@@ -190,6 +195,8 @@ def test_collect_loads_in_lerobot_and_resumes(tmp_path):
     logged = [json.loads(line) for line in (root / LOG_FILE).read_text().splitlines()]
     assert [e["episode_index"] for e in logged if e["kept"]] == [0, 1, 2]
     assert len({e["seed"] for e in logged}) == len(logged)  # a new layout every try
+    for e in logged:  # each canopy drawn from the mixed range by its seed, and built with it
+        assert e["layout_params"] == mixed_canopy_params(e["seed"]) and e["fruits"] == e["layout_params"]["n_fruits"]
     del ds
 
     # a hard stop after the checkpoint: files and counts beyond it are rolled back on resume

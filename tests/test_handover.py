@@ -172,7 +172,10 @@ def test_collect_takes_a_profile_file_whose_demonstrator_options_it_records(tmp_
     older = tmp_path / "sim-v1.yaml"
     older.write_text(yaml.safe_dump(data))
     assert main(["collect", "--episodes", "1", "--out", str(tmp_path / "d"), "--seed", "3", "--profile", str(older),
-                 "--image-shape", "48", "64", "--no-masks"]) == 0
+                 "--image-shape", "48", "64", "--no-masks", "--layouts", "fixed"]) == 0
     config = json.loads((tmp_path / "d" / "collect_config.json").read_text())
     assert config["profile"] == str(older) and config["demonstrator"]["rot_speed"] == 0.8
+    assert "layouts" not in config  # as the datasets collected before mixed canopies existed
+    [entry] = [json.loads(line) for line in (tmp_path / "d" / LOG_FILE).read_text().splitlines()]
+    assert entry["layout_params"] is None and entry["fruits"] == 6  # the generator's defaults
     assert main(["collect", "--episodes", "1", "--out", str(tmp_path / "e"), "--profile", str(tmp_path / "none.yaml")]) == 2

@@ -153,6 +153,44 @@ def test_the_sim_profile_takes_a_variant_of_a_preset_only():
         select_layout({"layout": "dense", "layout_variant": "two"}, seed=5)
 
 
+def test_the_sim_profile_generates_a_layout_with_the_given_arguments():
+    from harvest_bt.drivers.sim.profile import select_layout
+
+    params = {"n_fruits": 7, "leaf_density": 0.8, "cluster": 0.6}
+    assert select_layout({"layout_params": params}, seed=5) == generate_layout(5, **params)
+    assert len(select_layout({"layout_params": {"n_fruits": 4}}, seed=5).fruits) == 4
+    for bad, message in (({"n_fruit": 7}, r"unknown layout_params \['n_fruit'\]"),
+                         ({"n_fruits": 6.5}, "n_fruits must be an integer, got 6.5"),
+                         ({"leaf_density": "dense"}, "leaf_density must be a number, got 'dense'"),
+                         ({"leaf_density": 1.5}, r"leaf_density must lie in \[0, 1\]"),
+                         ([7], "must be a mapping")):
+        with pytest.raises(ValueError, match=message) as err:
+            select_layout({"layout_params": bad}, seed=5)
+        assert "\n" not in str(err.value)
+    with pytest.raises(ValueError, match="layout_params .* is for generated layouts; layout 'dense' is a preset"):
+        select_layout({"layout": "dense", "layout_params": params}, seed=5)
+
+
+def test_mixed_canopies_span_the_evaluation_layouts():
+    from harvest_bt.drivers.sim.layouts import MIXED_CANOPY, PRESET_PARAMS, mixed_canopy_params
+
+    drawn = [mixed_canopy_params(seed) for seed in range(400)]
+    assert mixed_canopy_params(17) == mixed_canopy_params(17) and drawn[0] != drawn[1]
+    counts = {n: sum(p["n_fruits"] == n for p in drawn) for n in (5, 6, 7)}
+    assert all(60 < c < 200 for c in counts.values()), counts
+    density = np.array([p["leaf_density"] for p in drawn])
+    assert density.min() >= MIXED_CANOPY["leaf_density"][0] and density.max() <= MIXED_CANOPY["leaf_density"][1]
+    clustered = [p for p in drawn if p["cluster"] > 0]
+    assert 60 < len(clustered) < 140 and all(0.5 <= p["cluster"] <= 0.9 for p in clustered)
+    # every evaluation layout's arguments lie inside the range (its canopies are seen in training)
+    for name in PRESETS:
+        preset = PRESET_PARAMS[name]
+        assert MIXED_CANOPY["n_fruits"][0] <= preset["n_fruits"] <= MIXED_CANOPY["n_fruits"][1]
+        assert MIXED_CANOPY["leaf_density"][0] <= preset["leaf_density"] <= MIXED_CANOPY["leaf_density"][1]
+        assert preset.get("cluster", 0.0) == 0.0 or MIXED_CANOPY["cluster"][0] <= preset["cluster"] <= MIXED_CANOPY["cluster"][1]
+    assert sum(p["leaf_density"] > 0.75 for p in drawn) > 40  # dense canopies too, not only the default 0.35
+
+
 def test_presets_are_listed_and_documented():
     from harvest_bt.drivers.sim.layouts import NAMED_LAYOUTS
 

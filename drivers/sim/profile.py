@@ -1,7 +1,8 @@
 """Builds the sim drivers of a profile (``backend: harvest_bt.drivers.sim.profile:build``).
 
 ``config`` keys (all optional; see trees/profiles/sim.yaml): ``layout`` (a preset name; with a run
-seed and no layout, a layout is generated from the seed), ``layout_variant`` (0: the preset itself;
+seed and no layout, a layout is generated from the seed), ``layout_params`` (without a preset: the
+generator's arguments for that layout, :data:`~.layouts.GENERATOR_PARAMS`), ``layout_variant`` (0: the preset itself;
 n ≥ 1: another layout of the preset's kind, :func:`~.layouts.preset_variant`), ``timestep``, ``servo_rate``, ``camera``
 (:class:`~.render.CameraConfig` fields), ``detector`` (:class:`~.devices.SimGroundTruthDetector`
 options), ``lost_frame_rate``, ``policy`` (``type: act`` with a ``checkpoint``, or ``type: demonstrator``),
@@ -23,7 +24,7 @@ from harvest_bt.motion.kinematics import ArmKinematics
 from harvest_bt.runtime import Drivers
 
 from .devices import SimArm, SimCamera, SimClock, SimGripper, SimGroundTruthDetector, SimReferee
-from .layouts import generate_layout, list_layouts, preset_variant
+from .layouts import GENERATOR_PARAMS, generate_layout, list_layouts, preset_variant
 from .render import CameraConfig, SimRenderer
 from .world import HOME_Q, SimWorld
 
@@ -45,18 +46,42 @@ def select_layout(config: dict[str, Any], seed: int | None):
     """The profile's preset (or its ``layout_variant``), or a layout generated from ``seed`` when the
     profile names none."""
     name = config.get("layout")
+    params = config.get("layout_params") or {}
     if name is None:
         if config.get("layout_variant", 0) not in (0, None):
             raise ValueError(f"sim profile: layout_variant {config['layout_variant']!r} needs a preset layout "
                              f"(layout: one of {', '.join(list_layouts())}); without one the layout is "
                              "generated from the seed")
-        return generate_layout(0 if seed is None else seed)
+        return generate_layout(0 if seed is None else seed, **_generator_params(params))
+    if params:
+        raise ValueError(f"sim profile: layout_params {params!r} is for generated layouts; layout {name!r} is a "
+                         "preset (set layout: null to generate one from the run seed)")
     if name not in list_layouts():
         raise ValueError(f"sim profile: unknown layout {name!r} (presets: {', '.join(list_layouts())})")
     variant = config.get("layout_variant", 0)
     if isinstance(variant, bool) or not isinstance(variant, int) or variant < 0:
         raise ValueError(f"sim profile: layout_variant must be an integer ≥ 0, got {variant!r}")
     return preset_variant(name, variant)
+
+
+def _generator_params(params: Any) -> dict[str, Any]:
+    """``layout_params`` checked against the generator's arguments (one-line errors naming the value)."""
+    if not isinstance(params, dict):
+        raise ValueError(f"sim profile: layout_params must be a mapping of generator arguments, got {params!r}")
+    unknown = set(params) - set(GENERATOR_PARAMS)
+    if unknown:
+        raise ValueError(f"sim profile: unknown layout_params {sorted(unknown)} (allowed: {', '.join(GENERATOR_PARAMS)})")
+    checked = {}
+    for key, value in params.items():
+        kind = GENERATOR_PARAMS[key]
+        if value is None and key == "front_leaves":
+            checked[key] = None
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or (kind is int and value != int(value)):
+            raise ValueError(f"sim profile: layout_params {key} must be {'an integer' if kind is int else 'a number'}, "
+                             f"got {value!r}")
+        checked[key] = kind(value)
+    return checked
 
 
 def bin_configuration(kinematics: ArmKinematics, position) -> np.ndarray:

@@ -2,7 +2,10 @@
 
 ``collect(out_dir, episodes)`` makes ``episodes`` demonstrations (the paper's 100). Try ``i`` = 0, 1, …
 builds the sim profile on a layout generated from a seed derived from ``(seed, i)`` (never one of the
-four evaluation presets: the paper rehangs the fruit between layouts), runs the ``harvest`` tree with
+four evaluation presets: the paper rehangs the fruit between layouts) — with ``layouts: mixed`` (the
+default) its fruit count, leaf density and clustering drawn from the range the four evaluation layouts
+span (:func:`~harvest_bt.drivers.sim.layouts.mixed_canopy_params`), with ``fixed`` the generator's
+defaults for every try (6 fruits, leaf density 0.35, no clusters) — runs the ``harvest`` tree with
 ``max_attempts: 1`` — one attempt on the fruit the scheduler picks, e_t from the same detector →
 candidates → scheduler → persistence pipeline as at deployment — and records one frame per executed
 policy action (:class:`~.recorder.DemoRecorder`). The attempt becomes one LeRobot episode only when
@@ -53,6 +56,8 @@ from typing import Any
 
 import numpy as np
 
+from harvest_bt.drivers.sim.layouts import MIXED_CANOPY, mixed_canopy_params
+
 from .features import DATASET_FEATURES, DEFAULT_IMAGE_SHAPE, FPS, REPO_ID, TASK, USE_VIDEOS, image_shape_of
 from .recorder import DemoRecorder
 
@@ -78,6 +83,8 @@ OPTIONS = {
     "profile": "sim",
     "config": None,                       # dict merged into the profile's config (one level deep)
     "params": None,                       # tree parameter overrides (max_attempts is always 1)
+    "layouts": "mixed",                   # "mixed": each try's canopy drawn from MIXED_CANOPY (sparse to dense,
+                                          # some clustered); "fixed": the generator's defaults for every try
     "targets": "varied",                  # "varied": every other try picks the nearest fruit (w_o = 0);
                                           # "scheduler": always the eq. (8) choice (least occluded first)
     "trees": None,                        # extra tree files/dirs, as `--trees`
@@ -263,6 +270,8 @@ class _Try:
     index: int
     seed: int
     layout: str | None = None
+    layout_params: dict[str, Any] | None = None
+    fruits: int | None = None
     success: bool = False
     reason: str | None = None
     frames: list = field(default_factory=list)
@@ -290,6 +299,9 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
     result = _Try(index=index, seed=seed)
     profile = load_profile(settings["profile"])
     profile.config["layout"] = None  # generated from the seed
+    if settings["layouts"] == "mixed":
+        result.layout_params = mixed_canopy_params(seed)
+        profile.config["layout_params"] = dict(result.layout_params)
     if "policy" in profile.config:
         profile.config["policy"] = {"type": "demonstrator"}  # the demonstrations are the scripted demonstrator's
     for key, value in (settings["config"] or {}).items():
@@ -306,6 +318,7 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
     world = drivers.extras.get("world")
     layout = getattr(world, "layout", None)
     result.layout = getattr(layout, "name", None) or f"seed-{seed}"
+    result.fruits = len(layout.fruits) if layout is not None else None
     recorder = DemoRecorder(drivers, settings["image_shape"], masks=bool(settings["masks"]))
     start = 0
     if learner is not None:
@@ -374,6 +387,8 @@ def _settings(seed: int, options: dict[str, Any]) -> dict[str, Any]:
     settings["image_shape"] = shape
     if int(settings["checkpoint_every"]) < 1:
         raise ValueError("checkpoint_every must be ≥ 1")
+    if settings["layouts"] not in ("mixed", "fixed"):
+        raise ValueError(f"layouts must be 'mixed' or 'fixed', got {settings['layouts']!r}")
     if settings["targets"] not in ("varied", "scheduler"):
         raise ValueError(f"targets must be 'varied' or 'scheduler', got {settings['targets']!r}")
     handover = settings["handover"]
@@ -404,7 +419,16 @@ def _identity(settings: dict[str, Any]) -> dict[str, Any]:
             "config": settings["config"] or {}, "params": settings["params"] or {}, "targets": settings["targets"],
             "image_shape": list(settings["image_shape"]), "use_videos": bool(settings["use_videos"]),
             "masks": bool(settings["masks"]),
-            "fps": FPS, "task": TASK, "demonstrator": settings.get("demonstrator"), **_learner_identity(settings)}
+            "fps": FPS, "task": TASK, "demonstrator": settings.get("demonstrator"), **_learner_identity(settings),
+            **_layouts_identity(settings)}
+
+
+def _layouts_identity(settings: dict[str, Any]) -> dict[str, Any]:
+    """The canopy distribution (nothing for ``fixed``, so datasets from before ``mixed`` existed resume
+    with ``layouts: fixed``)."""
+    if settings["layouts"] == "fixed":
+        return {}
+    return {"layouts": settings["layouts"], "canopy": json.loads(json.dumps(MIXED_CANOPY))}
 
 
 def _learner_identity(settings: dict[str, Any]) -> dict[str, Any]:
@@ -527,7 +551,9 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
                 outcome = _run_try(index, episode_seed(settings["seed"], index), library, settings,
                                    try_overrides(index, settings, overrides), learner=learner)
                 with _interrupts_deferred():
-                    entry = {"try": index, "seed": outcome.seed, "layout": outcome.layout, "kept": outcome.success,
+                    entry = {"try": index, "seed": outcome.seed, "layout": outcome.layout,
+                             "layout_params": outcome.layout_params, "fruits": outcome.fruits,
+                             "kept": outcome.success,
                              "reason": outcome.reason, "frames": len(outcome.frames), "end_reason": outcome.end_reason,
                              "fruit_id": (outcome.attempt or {}).get("fruit_id"),
                              "phi": (outcome.attempt or {}).get("phi"),
