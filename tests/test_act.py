@@ -303,6 +303,7 @@ def test_compact_export_loads_and_predicts_like_the_original(trained, tmp_path):
     full, small = trained.checkpoint / "model.safetensors", out / "model.safetensors"
     assert small.stat().st_size < 0.55 * full.stat().st_size
     assert not (out / "train_config.json").exists() and (out / "policy_preprocessor.json").is_file()
+    assert json.loads((out / "config.json").read_text())["pretrained_path"] is None
     from safetensors.torch import load_file
 
     assert {t.dtype for t in load_file(str(small)).values() if t.is_floating_point()} == {torch.float16}

@@ -979,7 +979,8 @@ def _optimizer_steps(optimizer) -> int:
 
 def export_compact(checkpoint_dir: str | Path, out_dir: str | Path, dtype: str = "float16") -> Path:
     """Write a shipping copy of a checkpoint: the weights in fp16 (half the size), the config and the
-    processors (their statistics stay fp32) as they were; no optimizer or training state.
+    processors (their statistics stay fp32) as they were, less the config's ``pretrained_path`` (the
+    training machine's folder); no optimizer or training state.
 
     ``ACTPolicy.from_pretrained(out_dir)`` (and :class:`LeRobotPolicy`) load it as is: LeRobot loads
     ``model.safetensors`` with ``safetensors.torch.load_model`` → ``load_state_dict``, which copies
@@ -1008,7 +1009,11 @@ def export_compact(checkpoint_dir: str | Path, out_dir: str | Path, dtype: str =
             compact[name] = t.contiguous()
     save_file(compact, str(dst / "model.safetensors"), metadata={"format": "pt", "harvest_bt": f"compact-{dtype}"})
     for f in src.iterdir():
-        if f.is_file() and f.name not in ("model.safetensors", "train_config.json"):
+        if f.name == "config.json":  # without the training machine's path, which would only mislead
+            config = json.loads(f.read_text())
+            config["pretrained_path"] = None
+            (dst / f.name).write_text(json.dumps(config, indent=4) + "\n")
+        elif f.is_file() and f.name not in ("model.safetensors", "train_config.json"):
             shutil.copy2(f, dst / f.name)
     return dst
 
