@@ -60,7 +60,8 @@ class EndEpisode(HarvestBehaviour):
 @register_leaf()
 class RecordAttempt(HarvestBehaviour):
     """Append the finished attempt to /episode/attempts: target, φ, selected point, tree outcome and reason,
-    cycle time (from the start of detection to now: after the release for a success), and, where a
+    cycle time (from the start of detection to now: after the release for a success), its start and
+    end on the run clock (``t_start``, ``t_end``: what splits a recording by attempt), and, where a
     referee (ground truth) is present, the paper's success and approach success."""
 
     PARAMS = {
@@ -87,6 +88,8 @@ class RecordAttempt(HarvestBehaviour):
             "approach": None,
             "failure_reason": reason,
             "duration_s": round(float(self.drivers.clock.now() - self.read(bbk.T_START, 0.0)), 4),
+            "t_start": round(float(self.read(bbk.T_START, 0.0)), 4),  # on the run clock, as frame stamps
+            "t_end": round(float(self.drivers.clock.now()), 4),
         }
         referee = getattr(self.drivers, "referee", None)
         if referee is not None:

@@ -187,7 +187,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
     from harvest_bt.learning.collect import collect
 
     options = {"overwrite": args.overwrite, "masks": not args.no_masks, "profile": args.profile,
-               "layouts": args.layouts}
+               "layouts": args.layouts, "attempts": args.attempts}
     if args.image_shape:
         options["image_shape"] = tuple(args.image_shape)
     if args.learner:
@@ -351,6 +351,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="canopies of the tries: 'mixed' (default) draws each one's fruit count, leaf density and "
                         "clustering from the range of the four evaluation layouts; 'fixed' uses the generator's "
                         "defaults (6 fruits, leaf density 0.35, no clusters; datasets collected before 'mixed')")
+    p.add_argument("--attempts", type=int, default=1, metavar="N",
+                   help="attempts per canopy (default 1: a first attempt on a fresh canopy); N > 1 runs the harvest "
+                        "tree on to N attempts and keeps every successful one as an episode")
     p.add_argument("--no-resume", action="store_true", help="refuse an existing dataset instead of continuing it")
     p.add_argument("--overwrite", action="store_true", help="delete an existing dataset first")
     p.add_argument("--image-shape", type=int, nargs=2, metavar=("H", "W"), help="recorded image size (default 96 128)")

@@ -233,3 +233,34 @@ def test_varied_targets_take_the_nearest_fruit_on_every_other_try():
     assert try_overrides(0, varied, {"max_attempts": 1}) == {"max_attempts": 1}
     assert try_overrides(1, varied, {"max_attempts": 1}) == {"max_attempts": 1, "w_o": 0.0}
     assert try_overrides(1, scheduler, {"max_attempts": 1}) == {"max_attempts": 1}
+
+
+def test_multi_attempt_collection_keeps_every_successful_attempt_as_its_own_episode(tmp_path):
+    root = tmp_path / "multi"
+    report = collect(root, 3, seed=3, progress=False, image_shape=SHAPE, masks=False, attempts=3)
+    logged = [json.loads(line) for line in (root / LOG_FILE).read_text().splitlines()]
+    assert report.tries == 1 and [e["attempt"] for e in logged] == [1, 2, 3]
+    assert len({e["seed"] for e in logged}) == 1 and len({e["fruit_id"] for e in logged}) == 3  # one canopy
+    kept = [e for e in logged if e["kept"]]
+    assert report.kept == len(kept) == report.total_episodes and report.kept + report.dropped == 3
+    assert json.loads((root / "collect_config.json").read_text())["attempts"] == 3
+    ds = load(root)
+    cols = columns(ds)
+    env, state, action = cols[ENV_KEY], cols[STATE_KEY], cols[ACTION_KEY]
+    home = state[0, :3]
+    for ep, e in enumerate(kept):
+        sel = cols["episode_index"] == ep
+        assert sel.sum() == e["frames"] and np.array_equal(cols["frame_index"][sel], np.arange(e["frames"]))
+        # each episode is one whole attempt: from the home pose, queries every k frames, ending in the close
+        assert np.linalg.norm(state[sel][0, :3] - home) < 0.01
+        changed = np.nonzero(np.any(np.diff(env[sel][:, 3:6], axis=0) != 0, axis=1))[0] + 1
+        assert np.all(changed % K == 0), changed
+        assert np.linalg.norm(env[sel][-1, :3]) < 0.06 and action[sel][-1, 6] == 0.0
+    with pytest.raises(ValueError, match="other settings.*attempts"):
+        collect(root, 4, seed=3, progress=False, image_shape=SHAPE, masks=False)
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="attempts must be an integer ≥ 1"):
+            collect(tmp_path / "bad", 1, progress=False, attempts=bad)
+    with pytest.raises(ValueError, match="take one attempt per canopy"):
+        collect(tmp_path / "bad", 1, progress=False, attempts=2, learner="shipped:hp-act")
+    assert not (tmp_path / "bad").exists()

@@ -9,7 +9,11 @@ defaults for every try (6 fruits, leaf density 0.35, no clusters) — runs the `
 ``max_attempts: 1`` — one attempt on the fruit the scheduler picks, e_t from the same detector →
 candidates → scheduler → persistence pipeline as at deployment — and records one frame per executed
 policy action (:class:`~.recorder.DemoRecorder`). The attempt becomes one LeRobot episode only when
-the referee scores it a success; failed demos are dropped and counted with their reasons. Tries go on
+the referee scores it a success; failed demos are dropped and counted with their reasons. With
+``attempts: N`` > 1 the tree goes on to N attempts on the same canopy, as at deployment, and every
+successful attempt is an episode of its own (frames split by the attempt's start and end on the run
+clock): demonstrations that start where later attempts do — other fruit gone, leaves pushed about.
+All episodes of the last try are kept, so a dataset can pass ``episodes`` by up to N − 1. Tries go on
 until ``episodes`` are kept (or ``max_tries`` tries were made).
 
 Recovery demonstrations (``learner=CKPT``, ``harvest-bt collect --learner``): each try's attempt is
@@ -82,7 +86,9 @@ OPTIONS = {
     "tree": "harvest",
     "profile": "sim",
     "config": None,                       # dict merged into the profile's config (one level deep)
-    "params": None,                       # tree parameter overrides (max_attempts is always 1)
+    "params": None,                       # tree parameter overrides (max_attempts is ``attempts``)
+    "attempts": 1,                        # attempts per canopy: 1 = a first attempt on a fresh canopy; N > 1 runs
+                                          # the harvest tree on to N attempts and keeps every successful one
     "layouts": "mixed",                   # "mixed": each try's canopy drawn from MIXED_CANOPY (sparse to dense,
                                           # some clustered); "fixed": the generator's defaults for every try
     "targets": "varied",                  # "varied": every other try picks the nearest fruit (w_o = 0);
@@ -269,6 +275,7 @@ def _interrupts_deferred() -> Iterator[None]:
 class _Try:
     index: int
     seed: int
+    attempt_index: int = 0
     layout: str | None = None
     layout_params: dict[str, Any] | None = None
     fruits: int | None = None
@@ -291,7 +298,9 @@ def handover_step(seed: int, handover: tuple[int, int]) -> int:
 
 
 def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], overrides: dict[str, Any],
-             learner: Any = None) -> _Try:
+             learner: Any = None) -> list[_Try]:
+    """Try ``index``: one canopy, the tree run for up to ``settings["attempts"]`` attempts; one
+    :class:`_Try` per attempt made (one with the reason when the run made none)."""
     from harvest_bt.drivers.profiles import load_profile
     from harvest_bt.run import run_tree
 
@@ -314,7 +323,7 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
     except ValueError as err:  # e.g. a generated layout whose fruits do not fit
         result.reason = f"layout: {err}"
         result.wall_s = time.perf_counter() - t0
-        return result
+        return [result]
     world = drivers.extras.get("world")
     layout = getattr(world, "layout", None)
     result.layout = getattr(layout, "name", None) or f"seed-{seed}"
@@ -338,27 +347,38 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
             renderer.close()
     result.end_reason = report.end_reason
     result.record_s = recorder.record_time_s
-    result.learner_steps = min(start, len(recorder.frames))
-    if report.error is not None:
-        result.reason = f"fault: {report.error.error}"
-    elif not report.attempts:
-        result.reason = f"no attempt ({report.end_reason})"
-    else:
-        attempt = report.attempts[0]
-        result.attempt = attempt
-        result.success = bool(attempt.get("success"))
-        if not result.success:
-            result.reason = attempt.get("failure_reason") or "unknown"
-        elif not recorder.frames:
-            result.success, result.reason = False, "no policy action recorded"
-        elif len(recorder.frames) <= start:
-            result.success, result.reason = False, "the learner finished before the handover"  # the step: in the log
-    if learner is not None and result.reason is not None and result.attempt is not None:
-        result.failed_before_handover = _failed_before(world, result.attempt, recorder.frames, start)
-    if result.success:
-        result.frames = recorder.frames[start:]
-    result.wall_s = time.perf_counter() - t0
-    return result
+    if report.error is not None or not report.attempts:
+        result.reason = f"fault: {report.error.error}" if report.error is not None else f"no attempt ({report.end_reason})"
+        result.wall_s = time.perf_counter() - t0
+        return [result]
+    results = []
+    for i, attempt in enumerate(report.attempts):
+        one = copy.copy(result) if i else result
+        one.attempt_index, one.attempt = i, attempt
+        one.frames = recorder.frames if len(report.attempts) == 1 else _frames_of(recorder.frames, attempt)
+        if i:
+            one.record_s = 0.0  # the try's recording time is counted once
+        one.learner_steps = min(start, len(one.frames))
+        one.success = bool(attempt.get("success"))
+        if not one.success:
+            one.reason = attempt.get("failure_reason") or "unknown"
+        elif not one.frames:
+            one.success, one.reason = False, "no policy action recorded"
+        elif len(one.frames) <= start:
+            one.success, one.reason = False, "the learner finished before the handover"  # the step: in the log
+        if learner is not None and one.reason is not None:
+            one.failed_before_handover = _failed_before(world, attempt, one.frames, start)
+        one.frames = one.frames[start:] if one.success else []
+        results.append(one)
+    results[-1].wall_s = time.perf_counter() - t0  # the try's wall time, on its last attempt
+    return results
+
+
+def _frames_of(frames: list, attempt: dict[str, Any]) -> list:
+    """The recorded frames of one attempt of a multi-attempt run: those stamped within its start and end
+    on the run clock (policy actions only happen inside an attempt)."""
+    t_start, t_end = float(attempt["t_start"]), float(attempt["t_end"])
+    return [f for f in frames if t_start <= f.stamp <= t_end]
 
 
 def _failed_before(world: Any, attempt: dict[str, Any], frames: list, start: int) -> bool | None:
@@ -387,6 +407,12 @@ def _settings(seed: int, options: dict[str, Any]) -> dict[str, Any]:
     settings["image_shape"] = shape
     if int(settings["checkpoint_every"]) < 1:
         raise ValueError("checkpoint_every must be ≥ 1")
+    attempts = settings["attempts"]
+    if isinstance(attempts, bool) or not isinstance(attempts, int) or attempts < 1:
+        raise ValueError(f"attempts must be an integer ≥ 1, got {attempts!r}")
+    if attempts > 1 and settings["learner"] is not None:
+        raise ValueError("recovery demonstrations (learner) take one attempt per canopy (attempts 1), "
+                         f"got attempts {attempts}")
     if settings["layouts"] not in ("mixed", "fixed"):
         raise ValueError(f"layouts must be 'mixed' or 'fixed', got {settings['layouts']!r}")
     if settings["targets"] not in ("varied", "scheduler"):
@@ -420,7 +446,7 @@ def _identity(settings: dict[str, Any]) -> dict[str, Any]:
             "image_shape": list(settings["image_shape"]), "use_videos": bool(settings["use_videos"]),
             "masks": bool(settings["masks"]),
             "fps": FPS, "task": TASK, "demonstrator": settings.get("demonstrator"), **_learner_identity(settings),
-            **_layouts_identity(settings)}
+            **_layouts_identity(settings), **({"attempts": settings["attempts"]} if settings["attempts"] > 1 else {})}
 
 
 def _layouts_identity(settings: dict[str, Any]) -> dict[str, Any]:
@@ -495,6 +521,22 @@ def _open_dataset(out_dir: Path, settings: dict[str, Any], resume: bool):
     return dataset, 0, 0
 
 
+def _log_entry(outcome: _Try, recovery: bool, multi_attempt: bool) -> dict[str, Any]:
+    """The collect_log.jsonl line of one attempt (one try when it takes one attempt)."""
+    attempt = outcome.attempt or {}
+    entry = {"try": outcome.index, "seed": outcome.seed, "layout": outcome.layout,
+             "layout_params": outcome.layout_params, "fruits": outcome.fruits, "kept": outcome.success,
+             "reason": outcome.reason, "frames": len(outcome.frames), "end_reason": outcome.end_reason,
+             "fruit_id": attempt.get("fruit_id"), "phi": attempt.get("phi"),
+             "cycle_time_s": attempt.get("cycle_time_s"), "wall_s": round(outcome.wall_s, 3)}
+    if multi_attempt:
+        entry["attempt"] = outcome.attempt_index + 1
+    if recovery:
+        entry.update(handover_step=outcome.handover_step, learner_steps=outcome.learner_steps,
+                     failed_before_handover=outcome.failed_before_handover)
+    return entry
+
+
 def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, progress: bool = True,
             **options: Any) -> CollectReport:
     """Collect demonstrations into the LeRobotDataset at ``out_dir`` until it holds ``episodes``.
@@ -523,7 +565,7 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
     profile_params = load_profile(settings["profile"]).params
     overrides = {k: v for k, v in profile_params.items() if k in scope}
     overrides.update(settings["params"] or {})
-    overrides["max_attempts"] = 1  # one attempt on one fruit per demonstration
+    overrides["max_attempts"] = settings["attempts"]  # one attempt per demonstration, `attempts` per canopy
     library.build(settings["tree"], overrides=overrides)  # bad overrides fail here, before any dataset
     learner = None
     if settings["learner"] is not None:  # a bad checkpoint fails here, before any dataset
@@ -548,45 +590,38 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
         with _sigterm_as_interrupt():
             while report.total_episodes < int(episodes) and report.tries < max_tries:
                 index = next_try
-                outcome = _run_try(index, episode_seed(settings["seed"], index), library, settings,
-                                   try_overrides(index, settings, overrides), learner=learner)
+                outcomes = _run_try(index, episode_seed(settings["seed"], index), library, settings,
+                                    try_overrides(index, settings, overrides), learner=learner)
                 with _interrupts_deferred():
-                    entry = {"try": index, "seed": outcome.seed, "layout": outcome.layout,
-                             "layout_params": outcome.layout_params, "fruits": outcome.fruits,
-                             "kept": outcome.success,
-                             "reason": outcome.reason, "frames": len(outcome.frames), "end_reason": outcome.end_reason,
-                             "fruit_id": (outcome.attempt or {}).get("fruit_id"),
-                             "phi": (outcome.attempt or {}).get("phi"),
-                             "cycle_time_s": (outcome.attempt or {}).get("cycle_time_s"),
-                             "wall_s": round(outcome.wall_s, 3)}
-                    if learner is not None:
-                        entry.update(handover_step=outcome.handover_step, learner_steps=outcome.learner_steps,
-                                     failed_before_handover=outcome.failed_before_handover)
-                    if outcome.success:
-                        for frame in outcome.frames:
-                            dataset.add_frame(frame.to_lerobot(TASK))
-                        dataset.save_episode()
-                        entry["episode_index"] = report.total_episodes
-                        report.kept += 1
-                        report.frames += len(outcome.frames)
-                        report.total_episodes += 1
-                        report.total_frames += len(outcome.frames)
-                        since_checkpoint += 1
-                        bar.update(1)
-                    else:
-                        report.dropped += 1
-                        report.reasons[outcome.reason] += 1
-                    with open(out_dir / LOG_FILE, "a") as fh:
-                        fh.write(json.dumps(entry) + "\n")
+                    for outcome in outcomes:
+                        entry = _log_entry(outcome, learner is not None, settings["attempts"] > 1)
+                        if outcome.success:
+                            for frame in outcome.frames:
+                                dataset.add_frame(frame.to_lerobot(TASK))
+                            dataset.save_episode()
+                            entry["episode_index"] = report.total_episodes
+                            report.kept += 1
+                            report.frames += len(outcome.frames)
+                            report.total_episodes += 1
+                            report.total_frames += len(outcome.frames)
+                            since_checkpoint += 1
+                            bar.update(1)
+                        else:
+                            report.dropped += 1
+                            report.reasons[outcome.reason] += 1
+                        with open(out_dir / LOG_FILE, "a") as fh:
+                            fh.write(json.dumps(entry) + "\n")
+                        report.record_s += outcome.record_s
+                        phi = entry["phi"]
+                        what = (f"kept as episode {entry['episode_index']}, {entry['frames']} frames" if outcome.success
+                                else f"dropped: {outcome.reason}")
+                        which = f", attempt {outcome.attempt_index + 1}" if settings["attempts"] > 1 else ""
+                        took = f" ({outcome.wall_s:.1f} s)" if outcome is outcomes[-1] else ""  # the try's time
+                        say(f"  try {index:3d} ({outcome.layout}{which}): fruit {entry['fruit_id']}"
+                            f"{'' if phi is None else f', φ={phi:.2f}'}: {what}{took}")
                     next_try = index + 1
                     report.tries += 1
-                    report.record_s += outcome.record_s
-                    report.episodes_s.append(outcome.wall_s)
-                    phi = entry["phi"]
-                    what = (f"kept as episode {entry['episode_index']}, {entry['frames']} frames" if outcome.success
-                            else f"dropped: {outcome.reason}")
-                    say(f"  try {index:3d} ({outcome.layout}): fruit {entry['fruit_id']}"
-                        f"{'' if phi is None else f', φ={phi:.2f}'}: {what} ({outcome.wall_s:.1f} s)")
+                    report.episodes_s.append(sum(o.wall_s for o in outcomes))
                     bar.set_postfix(kept=report.kept, dropped=report.dropped, refresh=False)
                     if since_checkpoint >= int(settings["checkpoint_every"]) and report.total_episodes < int(episodes):
                         dataset.finalize()
