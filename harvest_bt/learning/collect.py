@@ -27,8 +27,9 @@ Files in ``out_dir`` besides the dataset (LeRobot ignores them):
 - ``collect_config.json``: what the collection was made with (seed, tree, profile, overrides,
   image shape, the demonstrator's options); a resume with other settings is refused, so a dataset
   is one collection.
-- ``collect_log.jsonl``: one line per try: seed, layout, kept or dropped and why, fruit, φ, frames;
-  for recovery demonstrations also the handover step, the learner's executed steps and, for a
+- ``collect_log.jsonl``: one line per attempt (one per try with ``attempts: 1``; else with ``attempt``,
+  1…N): seed, layout, the canopy's ``layout_params`` and ``fruits``, kept or dropped and why, fruit, φ,
+  frames, the try's wall time; for recovery demonstrations also the handover step, the learner's executed steps and, for a
   dropped try, whether it failed before the handover (the learner's doing) or after it.
 - ``collect_checkpoint.json``: the state after the last ``finalize()`` (episodes, frames, the next
   try, ``info.json``/``stats.json`` and the file list). LeRobot only writes the parquet footers in
@@ -370,7 +371,9 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
             one.failed_before_handover = _failed_before(world, attempt, one.frames, start)
         one.frames = one.frames[start:] if one.success else []
         results.append(one)
-    results[-1].wall_s = time.perf_counter() - t0  # the try's wall time, on its last attempt
+    wall_s = time.perf_counter() - t0
+    for one in results:
+        one.wall_s = wall_s  # the try's, on each of its attempts
     return results
 
 
@@ -621,7 +624,7 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
                             f"{'' if phi is None else f', φ={phi:.2f}'}: {what}{took}")
                     next_try = index + 1
                     report.tries += 1
-                    report.episodes_s.append(sum(o.wall_s for o in outcomes))
+                    report.episodes_s.append(outcomes[-1].wall_s)
                     bar.set_postfix(kept=report.kept, dropped=report.dropped, refresh=False)
                     if since_checkpoint >= int(settings["checkpoint_every"]) and report.total_episodes < int(episodes):
                         dataset.finalize()
