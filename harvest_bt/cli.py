@@ -192,10 +192,16 @@ def cmd_collect(args: argparse.Namespace) -> int:
         options["image_shape"] = tuple(args.image_shape)
     if args.learner:
         options["learner"] = args.learner
+    if args.offset:
+        if args.learner:
+            raise UsageError("--offset and --learner: one learner per collection (the offset demonstrator or a checkpoint)")
+        options["offset"] = _value_range(args.offset, float, f"--offset {args.offset!r}: expected MIN:MAX metres off "
+                                                            "the approach line, e.g. 0.005:0.025")
     if args.handover:
-        if not args.learner:
-            raise UsageError("--handover needs --learner (the policy that drives until the handover)")
-        options["handover"] = _step_range(args.handover)
+        if not (args.learner or args.offset):
+            raise UsageError("--handover needs --learner or --offset (what drives until the handover)")
+        options["handover"] = _value_range(args.handover, int, f"--handover {args.handover!r}: expected FIRST:LAST "
+                                                                "executed steps, e.g. 12:72")
     try:
         report = collect(Path(args.out), args.episodes, seed=args.seed, resume=not args.no_resume,
                          progress=True, **options)
@@ -205,16 +211,15 @@ def cmd_collect(args: argparse.Namespace) -> int:
     return 130 if report.interrupted else (0 if report.complete else EXIT_FAULT)
 
 
-def _step_range(text: str) -> tuple[int, int]:
-    """``FIRST:LAST`` (or one number) as a (first, last) step range; a UsageError naming the value."""
+def _value_range(text: str, cast: type, error: str) -> tuple:
+    """``A:B`` (or one number, both ends) as a (low, high) pair of ``cast``; else a UsageError ``error``."""
     parts = text.split(":")
     try:
-        first, last = (int(parts[0]), int(parts[-1])) if len(parts) <= 2 else (None, None)
+        if len(parts) <= 2:
+            return cast(parts[0]), cast(parts[-1])
     except ValueError:
-        first = None
-    if first is None:
-        raise UsageError(f"--handover {text!r}: expected FIRST:LAST executed steps, e.g. 12:72")
-    return first, last
+        pass
+    raise UsageError(error)
 
 
 def cmd_merge_datasets(args: argparse.Namespace) -> int:
@@ -362,9 +367,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--learner", metavar="CHECKPOINT",
                    help="recovery demonstrations: this policy drives each attempt until the handover, the "
                         "demonstrator finishes it, and only the demonstrator's part is kept")
+    p.add_argument("--offset", metavar="MIN:MAX",
+                   help="offset recovery demonstrations: the demonstrator aims MIN to MAX metres (drawn per try, "
+                        "in any direction across the approach line) off the line until the handover, then comes "
+                        "back onto it; only that part is kept")
     p.add_argument("--handover", metavar="FIRST:LAST",
-                   help="with --learner: the executed action at which the demonstrator takes over, drawn per try "
-                        "(default 12:72, 1 to 6 s at 12 Hz)")
+                   help="with --learner or --offset: the executed action at which the demonstrator takes over, "
+                        "drawn per try (default 12:72 with --learner, 1 to 6 s at 12 Hz; 20:52 with --offset)")
     p.set_defaults(func=cmd_collect)
 
     p = sub.add_parser("merge-datasets", help="merge collected datasets into one (LeRobot's aggregate_datasets)")

@@ -10,7 +10,7 @@ import pytest
 
 from harvest_bt.learning.collect import LOG_FILE, collect, handover_step
 from harvest_bt.learning.features import ENV_KEY, STATE_KEY
-from harvest_bt.learning.handover import HandoverPolicy, state_after
+from harvest_bt.learning.handover import HandoverPolicy, OffsetDemonstrator, draw_offset, offset_vector, state_after
 from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
 
 SHAPE = (48, 64)
@@ -156,6 +156,95 @@ def test_a_failed_recovery_try_says_whether_the_learner_or_the_demonstrator_lost
     assert _failed_before(World(None), attempt, frames, 30) is False  # not knocked, failed later
     assert _failed_before(World(None), attempt, frames[:20], 30) is True  # the attempt ended before it
     assert _failed_before(None, attempt, frames, 30) is None and _failed_before(World(1.0), {}, frames, 30) is None
+
+
+def test_the_offset_is_across_the_approach_axis_sideways_at_zero_and_up_at_a_quarter_turn():
+    m = 0.02
+    assert np.allclose(offset_vector(np.array([0.6, 0.0, 0.5]), m, 0.0), [0.0, m, 0.0])  # z × x = y
+    assert np.allclose(offset_vector(np.array([0.6, 0.0, 0.5]), m, np.pi / 2), [0.0, 0.0, m])
+    diagonal = offset_vector(np.array([0.4, 0.4, 0.5]), m, np.pi)  # axis (1, 1, 0)/√2, side (−1, 1, 0)/√2
+    assert np.allclose(diagonal, [m / np.sqrt(2), -m / np.sqrt(2), 0.0])
+    draws = [draw_offset(s, (0.005, 0.025)) for s in range(300)]
+    sizes, angles = np.array(draws).T
+    assert 0.005 <= sizes.min() and sizes.max() <= 0.025 and 0 <= angles.min() and angles.max() < 2 * np.pi
+    assert np.histogram(angles, bins=4, range=(0, 2 * np.pi))[0].min() > 50  # every direction
+    assert draws == [draw_offset(s, (0.005, 0.025)) for s in range(300)]
+
+
+def test_the_offset_demonstrator_comes_in_parallel_to_the_line_where_the_demonstrator_converges_on_it():
+    from harvest_bt.drivers.demonstrator import ScriptedDemonstrator, grasp_orientation
+    from harvest_bt.method.state import ee_state, harvest_point_state
+
+    P = np.array([0.6, 0.0, 0.5])
+    R = grasp_orientation(np.array([1.0, 0.0, 0.0]))
+    p = P + np.array([-0.10, 0.01, 0.0])  # at the pre-grasp distance, 1 cm to the side (+y) of the line
+    x_t = ee_state(p, matrix_to_rotvec(R), 1.0)
+    e_t = harvest_point_state(P, p, True, 0.9)
+    plain = ScriptedDemonstrator().predict(None, x_t, e_t)
+    offset = OffsetDemonstrator(ScriptedDemonstrator(), 0.01, 0.0)  # aims 1 cm to +y: the hand's own line
+    chunk = offset.predict(None, x_t, e_t)
+    # in along x, its own line (P̂ + δ has an approach axis 1° off P̂'s: 0.6 mm over the 13 cm)
+    assert abs(chunk[:, 1].sum()) < 1e-3 and chunk[:, 0].sum() > 0.1
+    assert plain[:, 1].sum() == pytest.approx(-0.01, abs=1e-3)  # the demonstrator comes back onto the line
+    assert np.array_equal(e_t, harvest_point_state(P, p, True, 0.9))  # the tree's e_t is left as it was
+    with pytest.raises(ValueError, match="offset magnitude"):
+        OffsetDemonstrator(ScriptedDemonstrator(), -0.01, 0.0)
+
+
+def test_collect_with_an_offset_keeps_the_correction_back_onto_the_line(tmp_path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from harvest_bt.drivers.demonstrator import approach_axis
+    from harvest_bt.learning.features import REPO_ID
+
+    out = tmp_path / "offset"
+    report = collect(out, 1, seed=3, progress=False, image_shape=SHAPE, masks=False, offset=(0.015, 0.015),
+                     handover=(40, 40), max_tries=4)
+    assert report.kept == 1, report.reasons
+    entries = [json.loads(line) for line in (out / LOG_FILE).read_text().splitlines()]
+    assert all(e["offset_m"] == 0.015 and e["handover_step"] == 40 for e in entries)
+    ds = LeRobotDataset(REPO_ID, root=out)
+
+    def off_line(i):
+        x, e = ds[i][STATE_KEY].numpy(), ds[i][ENV_KEY].numpy()
+        rel = x[:3] - e[3:6]
+        axis = approach_axis(e[3:6])
+        return float(np.linalg.norm(rel - (rel @ axis) * axis))
+
+    assert 0.008 < off_line(0) < 0.02  # handed over off the line …
+    assert off_line(ds.num_frames - 1) < 0.003  # … and closed on it
+    config = json.loads((out / "collect_config.json").read_text())
+    assert config["offset"] == [0.015, 0.015] and config["handover"] == [40, 40] and "learner" not in config
+    with pytest.raises(ValueError, match="other settings.*offset"):
+        collect(out, 2, seed=3, progress=False, image_shape=SHAPE, masks=False, offset=(0.01, 0.02), handover=(40, 40))
+    assert json.loads((out / "collect_config.json").read_text()) == config
+
+
+@pytest.mark.parametrize("options, says", [
+    ({"offset": (0.02, 0.01)}, "offset must be 0 ≤ min ≤ max ≤ 0.1 m"),
+    ({"offset": (0.0, 0.5)}, "offset must be 0 ≤ min ≤ max ≤ 0.1 m"),
+    ({"offset": "wide"}, "offset must be \\(min, max\\) metres"),
+    ({"offset": (0.01, 0.02), "learner": "shipped:hp-act"}, "one learner per collection"),
+    ({"offset": (0.01, 0.02), "attempts": 3}, "take one attempt per canopy"),
+])
+def test_bad_offsets_are_refused_before_any_dataset(tmp_path, options, says):
+    with pytest.raises(ValueError, match=says):
+        collect(tmp_path / "d", 1, progress=False, **options)
+    assert not (tmp_path / "d").exists()
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["--offset", "near"], "--offset 'near': expected MIN:MAX metres"),
+    (["--offset", "0.01:0.02", "--learner", "shipped:hp-act"], "--offset and --learner: one learner"),
+    (["--offset", "0.03:0.01"], "offset must be 0 ≤ min ≤ max ≤ 0.1 m"),
+])
+def test_offset_flags_fail_in_one_line(tmp_path, capsys, argv, says):
+    from harvest_bt.cli import main
+
+    assert main(["collect", "--episodes", "1", "--out", str(tmp_path / "d")] + argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and says in err[0], err
+    assert not (tmp_path / "d").exists()
 
 
 def test_collect_takes_a_profile_file_whose_demonstrator_options_it_records(tmp_path):

@@ -21,6 +21,10 @@ driven by the learned policy for its first ``h`` executed actions, ``h`` drawn p
 ``handover`` (seeded by the try), and by the demonstrator from there (:class:`~.handover.HandoverPolicy`);
 the episode kept is the demonstrator's part alone, frames ``h`` onward, when the attempt succeeds.
 Such a dataset is trained on together with ordinary demonstrations (``harvest-bt merge-datasets``).
+Offset recovery demonstrations (``offset=(min, max)``, ``harvest-bt collect --offset``): the same, with
+the scripted demonstrator aiming a distance drawn per try from ``offset`` (m) off the approach line
+as the learner (:class:`~.handover.OffsetDemonstrator`): the correction back onto the line that a
+learned policy which drifted sideways needs, and that ordinary demonstrations never show.
 
 Files in ``out_dir`` besides the dataset (LeRobot ignores them):
 
@@ -76,6 +80,10 @@ _DATA_DIRS = ("data", "videos", "meta/episodes")
 #: the handover step range of recovery demonstrations: 1 to 6 s into the attempt at 12 Hz, i.e. from
 #: the first chunk's approach to the last centimetres before the close, where the learner's errors are
 DEFAULT_HANDOVER = (12, 72)
+#: the handover range of offset recovery demonstrations: from the pre-grasp point (about step 26 of
+#: a demonstration, p10 16) to before the close (step 65, p10 55), where the offset approach is near
+#: the fruit but has not closed on it
+DEFAULT_OFFSET_HANDOVER = (20, 52)
 #: the evaluation presets' generator seeds (drivers/sim/layouts.py); never used for demonstrations
 PRESET_SEEDS = frozenset({11, 23, 37, 41})
 
@@ -101,7 +109,10 @@ OPTIONS = {
     "overwrite": False,                   # with resume=False: delete an existing dataset in out_dir
     "learner": None,                      # recovery demonstrations: a policy checkpoint that drives each
                                           # attempt until the handover (:mod:`.handover`)
-    "handover": DEFAULT_HANDOVER,         # (first, last) executed action at which the demonstrator takes over
+    "offset": None,                       # offset recovery demonstrations: (min, max) m off the approach line that
+                                          # the offset demonstrator aims at until the handover (:mod:`.handover`)
+    "handover": None,                     # (first, last) executed action at which the demonstrator takes over;
+                                          # default DEFAULT_HANDOVER (learner), DEFAULT_OFFSET_HANDOVER (offset)
 }
 
 
@@ -288,6 +299,7 @@ class _Try:
     record_s: float = 0.0
     wall_s: float = 0.0
     handover_step: int | None = None
+    offset: tuple[float, float] | None = None  # offset recovery: (magnitude m, angle rad) of the aim
     learner_steps: int = 0
     failed_before_handover: bool | None = None  # for a failed recovery try
 
@@ -331,6 +343,14 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
     result.fruits = len(layout.fruits) if layout is not None else None
     recorder = DemoRecorder(drivers, settings["image_shape"], masks=bool(settings["masks"]))
     start = 0
+    if settings["offset"] is not None:
+        from harvest_bt.drivers.sim.profile import make_policy
+
+        from .handover import OffsetDemonstrator, draw_offset
+
+        result.offset = draw_offset(seed, settings["offset"])
+        learner = OffsetDemonstrator(make_policy({"type": "demonstrator"}, float(FPS), seed, settings.get("demonstrator")),
+                                     *result.offset)
     if learner is not None:
         from .handover import HandoverPolicy
 
@@ -413,14 +433,28 @@ def _settings(seed: int, options: dict[str, Any]) -> dict[str, Any]:
     attempts = settings["attempts"]
     if isinstance(attempts, bool) or not isinstance(attempts, int) or attempts < 1:
         raise ValueError(f"attempts must be an integer ≥ 1, got {attempts!r}")
-    if attempts > 1 and settings["learner"] is not None:
-        raise ValueError("recovery demonstrations (learner) take one attempt per canopy (attempts 1), "
+    offset = settings["offset"]
+    if offset is not None:
+        if settings["learner"] is not None:
+            raise ValueError("one learner per collection: a learner checkpoint or an offset, not both")
+        try:
+            low, high = (float(v) for v in offset)
+        except (TypeError, ValueError):
+            raise ValueError(f"offset must be (min, max) metres off the approach line, got {offset!r}") from None
+        if not (np.isfinite(low) and np.isfinite(high) and 0 <= low <= high <= 0.1):
+            raise ValueError(f"offset must be 0 ≤ min ≤ max ≤ 0.1 m, got {offset!r}")
+        settings["offset"] = (low, high)
+    recovery = settings["learner"] is not None or offset is not None
+    if attempts > 1 and recovery:
+        raise ValueError("recovery demonstrations (learner, offset) take one attempt per canopy (attempts 1), "
                          f"got attempts {attempts}")
     if settings["layouts"] not in ("mixed", "fixed"):
         raise ValueError(f"layouts must be 'mixed' or 'fixed', got {settings['layouts']!r}")
     if settings["targets"] not in ("varied", "scheduler"):
         raise ValueError(f"targets must be 'varied' or 'scheduler', got {settings['targets']!r}")
     handover = settings["handover"]
+    if handover is None:
+        handover = DEFAULT_OFFSET_HANDOVER if offset is not None else DEFAULT_HANDOVER
     try:
         first, last = (int(v) for v in handover)
     except (TypeError, ValueError):
@@ -461,8 +495,10 @@ def _layouts_identity(settings: dict[str, Any]) -> dict[str, Any]:
 
 
 def _learner_identity(settings: dict[str, Any]) -> dict[str, Any]:
-    """The learner and handover range of a recovery collection (nothing for ordinary demonstrations,
-    so datasets from before recovery collection existed resume unchanged)."""
+    """The learner (checkpoint or offset) and handover range of a recovery collection (nothing for
+    ordinary demonstrations, so datasets from before recovery collection existed resume unchanged)."""
+    if settings["offset"] is not None:
+        return {"offset": list(settings["offset"]), "handover": list(settings["handover"])}
     if settings["learner"] is None:
         return {}
     return {"learner": settings["learner"], "handover": list(settings["handover"])}
@@ -537,6 +573,8 @@ def _log_entry(outcome: _Try, recovery: bool, multi_attempt: bool) -> dict[str, 
     if recovery:
         entry.update(handover_step=outcome.handover_step, learner_steps=outcome.learner_steps,
                      failed_before_handover=outcome.failed_before_handover)
+    if outcome.offset is not None:
+        entry.update(offset_m=round(outcome.offset[0], 5), offset_deg=round(float(np.degrees(outcome.offset[1])), 1))
     return entry
 
 
@@ -548,7 +586,7 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
     existing dataset is an error (``overwrite=True`` deletes it first). ``progress`` prints one line
     per try (kept or dropped and why) and, on a terminal, a tqdm bar with the kept/dropped counts. ``options``: see :data:`OPTIONS` (``image_shape``, ``use_videos``,
     ``repo_id``, ``tree``, ``profile``, ``config``, ``params``, ``trees``, ``max_tries``,
-    ``checkpoint_every``, ``max_ticks``, ``overwrite``, ``learner``, ``handover``). Ctrl-C/SIGTERM stop after finalizing the
+    ``checkpoint_every``, ``max_ticks``, ``overwrite``, ``learner``, ``offset``, ``handover``). Ctrl-C/SIGTERM stop after finalizing the
     dataset (the episode in progress is lost) and return with ``interrupted=True``.
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -571,6 +609,7 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
     overrides["max_attempts"] = settings["attempts"]  # one attempt per demonstration, `attempts` per canopy
     library.build(settings["tree"], overrides=overrides)  # bad overrides fail here, before any dataset
     learner = None
+    recovery = settings["learner"] is not None or settings["offset"] is not None
     if settings["learner"] is not None:  # a bad checkpoint fails here, before any dataset
         from .policies import LeRobotPolicy
 
@@ -597,7 +636,7 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
                                     try_overrides(index, settings, overrides), learner=learner)
                 with _interrupts_deferred():
                     for outcome in outcomes:
-                        entry = _log_entry(outcome, learner is not None, settings["attempts"] > 1)
+                        entry = _log_entry(outcome, recovery, settings["attempts"] > 1)
                         if outcome.success:
                             for frame in outcome.frames:
                                 dataset.add_frame(frame.to_lerobot(TASK))

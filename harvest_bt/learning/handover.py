@@ -14,6 +14,15 @@ The handover can fall inside a learner chunk (the tree executes k of its H actio
 again): the chunk returned then is the learner's first actions up to the handover and, after them,
 the demonstrator's plan from the pose those actions reach (``p' = p + Δp``, ``R' = Exp(Δr)·R``,
 DESIGN §3), so the arm is handed over at exactly that step without re-querying.
+
+The learner need not be a learned policy: :class:`OffsetDemonstrator` is the scripted demonstrator
+aiming a fixed distance off the approach line (``harvest-bt collect --offset``). A learned policy
+drifts 1–2 cm sideways in the last chunk before the close and then corrects only a seventh of
+that offset (measured on the shipped hp-act: the policy's 50-step sideways motion against the
+offset it is given, 0–8 cm before the harvest point, regresses with slope 0.14, the demonstrator's
+0.93), because in the demonstrations the hand is on the line there (0.8 % of those frames are more
+than 8 mm off it): nothing teaches the correction. Handed over from an offset approach, every
+recovery demonstration shows it, from the range of offsets where the fruit is knocked off.
 """
 
 from __future__ import annotations
@@ -23,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from harvest_bt.drivers.demonstrator import approach_axis
 from harvest_bt.method.state import ee_state, harvest_point_state
 from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
 
@@ -86,3 +96,50 @@ class HandoverPolicy:
         e_after = harvest_point_state(P_hat, x_after[:3], bool(e_t[6] > 0.5), float(e_t[7]))
         tail = np.asarray(self.expert.predict(rgb, x_after, e_after), dtype=float)
         return np.concatenate([head, tail])[:max(len(chunk), self.chunk_size)]
+
+
+def offset_vector(P: np.ndarray, magnitude: float, angle: float) -> np.ndarray:
+    """The displacement ``magnitude`` (m) perpendicular to the approach axis at P, at ``angle`` (rad)
+    from the horizontal side direction (z × axis) towards up: 0 moves the aim sideways, π/2 up."""
+    axis = approach_axis(np.asarray(P, dtype=float))
+    side = np.cross([0.0, 0.0, 1.0], axis)
+    up = np.cross(axis, side)
+    return float(magnitude) * (np.cos(angle) * side + np.sin(angle) * up)
+
+
+def draw_offset(seed: int, offset: tuple[float, float]) -> tuple[float, float]:
+    """(magnitude, angle) of the try seeded ``seed``: magnitude uniform in ``offset`` = (min, max) m,
+    angle uniform on the circle."""
+    rng = np.random.default_rng([int(seed), 0x0FF5])
+    low, high = offset
+    return float(rng.uniform(low, high)), float(rng.uniform(0.0, 2.0 * np.pi))
+
+
+class OffsetDemonstrator:
+    """The scripted demonstrator aiming at P̂ + δ instead of P̂: δ is ``magnitude`` perpendicular to
+    the approach axis at ``angle`` (:func:`offset_vector`), the same for the whole attempt, so the hand
+    comes in parallel to the approach line, ``magnitude`` off it, as a drifting learner does.
+
+    It sees e_t with P̂ (and P̂ − p) moved by δ; everything else is the wrapped demonstrator's own.
+    """
+
+    uses_masks = False
+
+    def __init__(self, demonstrator: Any, magnitude: float, angle: float) -> None:
+        if not np.isfinite(magnitude) or magnitude < 0:
+            raise ValueError(f"offset magnitude must be a distance ≥ 0 (m), got {magnitude!r}")
+        self.demonstrator, self.magnitude, self.angle = demonstrator, float(magnitude), float(angle)
+        self.chunk_size = int(getattr(demonstrator, "chunk_size", 100))
+        self.name = f"offset demonstrator ({self.magnitude * 100:.1f} cm at {np.degrees(self.angle):.0f}°)"
+
+    def reset(self) -> None:
+        reset = getattr(self.demonstrator, "reset", None)
+        if reset is not None:
+            reset()
+
+    def predict(self, rgb: np.ndarray, x_t: np.ndarray, e_t: np.ndarray) -> np.ndarray:
+        e = np.asarray(e_t, dtype=float).copy()
+        delta = offset_vector(e[3:6], self.magnitude, self.angle)
+        e[:3] += delta
+        e[3:6] += delta
+        return np.asarray(self.demonstrator.predict(rgb, x_t, e), dtype=float)
