@@ -267,7 +267,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         methods = parse_methods(args.methods)
         seeds = parse_seeds(args.seed)
         report = evaluate(methods, Path(args.out), cases=args.cases, seed=seeds[0] if len(seeds) == 1 else seeds,
-                          tree=args.tree, progress=True, trees=args.trees, layouts=parse_layouts(args.layouts))
+                          tree=args.tree, progress=True, trees=args.trees, layouts=parse_layouts(args.layouts),
+                          queries=args.queries)
     except (FileNotFoundError, ValueError) as err:
         raise UsageError(str(err)) from err
     print(report.format())
@@ -426,6 +427,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "comma-separated")
     p.add_argument("--tree", default="harvest")
     p.add_argument("--out", default="runs/eval")
+    p.add_argument("--queries", action="store_true",
+                   help="also log every policy query beside the scripted demonstrator's chunk from the same state "
+                        "(METHOD/queries.jsonl) and each method's lateral gain (eval.json)")
     p.set_defaults(func=cmd_eval)
     return parser
 

@@ -459,7 +459,7 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
              tree: str = "harvest",
              progress: bool = True, profile: str = "sim", max_rounds: int = 4, dumps: bool = False,
              trees: list[str] | None = None, params: dict[str, Any] | None = None,
-             max_ticks: int = 200_000, layouts: Sequence[str] = EVAL_LAYOUTS) -> EvalReport:
+             max_ticks: int = 200_000, layouts: Sequence[str] = EVAL_LAYOUTS, queries: bool = False) -> EvalReport:
     """Evaluate each method on ``cases`` attempts over the preset layouts; write the tables (see the module doc).
 
     ``methods``: name → ``None``/``"demonstrator"`` (scripted demonstrator) or an ACT checkpoint path.
@@ -470,6 +470,9 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     (``max_attempts`` is set per episode). ``layouts``: the named layouts of a round, in order (default
     the protocol's four; :data:`OCCLUSION_LAYOUTS` for the occlusion experiment). A method that
     crashes is recorded as failed and the others still run. Ctrl-C stops after writing what was done (``interrupted=True``).
+    ``queries``: for every checkpoint method also write ``queries.jsonl`` (each policy query beside the
+    scripted demonstrator's chunk from the same state, with the attempt's ids; :mod:`.query_log`) and
+    its lateral gain in ``eval.json``.
     """
     os.environ.setdefault("MUJOCO_GL", "egl")
     from tqdm import tqdm
@@ -477,6 +480,8 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     from harvest_bt.drivers.profiles import load_profile
     from harvest_bt.drivers.sim.profile import make_policy
     from harvest_bt.run import run_tree
+
+    from .query_log import ComparedPolicy, lateral_gain
     from harvest_bt.tree.loader import TreeLibrary, default_tree_paths
 
     t_start = time.perf_counter()
@@ -510,6 +515,8 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     settings = {"cases": cases, "seed": seed_value, "tree": tree, "profile": base_profile.name,
                 "max_rounds": max_rounds, "layouts": list(layouts), "overrides": _jsonable(overrides),
                 "methods": {n: results[n].spec for n in methods}}
+    executed = int(overrides.get("k", scope.get("k", 50)))
+    query_records: dict[str, list[dict[str, Any]]] = {name: [] for name in methods}
     report = EvalReport(methods=results, cases=cases, seed=seed_value, out_dir=out_dir)
 
     def write_all(current: str | None = None) -> None:
@@ -519,13 +526,16 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
         state = dict(settings, plan=plan, wall_s=round(report.wall_s, 2), interrupted=report.interrupted,
                      running=current, status={n: {"attempts": len(m.attempts), "episodes": len(m.episodes),
                                                   "error": m.error} for n, m in results.items()})
+        if queries:
+            state["lateral_gain"] = {n: lateral_gain(r) for n, r in query_records.items() if r}
         report.files["eval_json"] = out_dir / "eval.json"
         _write_text_atomic(report.files["eval_json"], json.dumps(state, indent=1, ensure_ascii=False))
 
     for name in methods:  # fresh logs: an evaluation folder is one evaluation
         mdir = out_dir / dirs[name]
         mdir.mkdir(parents=True, exist_ok=True)
-        for f in ("attempts.jsonl", "episodes.jsonl"):
+        compared = queries and policy_config(methods[name])["type"] != DEMONSTRATOR
+        for f in ("attempts.jsonl", "episodes.jsonl") + (("queries.jsonl",) if compared else ()):
             (mdir / f).write_text("")
         report.files[f"{name}/attempts"] = mdir / "attempts.jsonl"
         report.files[f"{name}/episodes"] = mdir / "episodes.jsonl"
@@ -545,6 +555,10 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
                 if pconfig["type"] != DEMONSTRATOR:  # load the checkpoint once; every episode reuses it
                     cached_policy = make_policy(dict(pconfig), 12.0, seeds[0])
                     m.policy_name = getattr(cached_policy, "name", type(cached_policy).__name__)
+                    if queries:
+                        reference = make_policy({"type": DEMONSTRATOR}, 12.0, seeds[0],
+                                                base_profile.config.get("demonstrator"))
+                        cached_policy = ComparedPolicy(cached_policy, reference, executed=executed)
             except Exception as exc:  # a checkpoint that does not load: this method fails, the others run
                 m.error = f"policy does not load: {one_line(exc)}"
                 say(f"{name}: failed: {m.error}")
@@ -560,11 +574,19 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
                         "episode": episode_index, "noise_seed": ep["noise_seed"]}
                 before = len(m.attempts)
 
-                def on_attempt(record: dict[str, Any], meta=meta, mdir=mdir, m=m) -> None:
+                def on_attempt(record: dict[str, Any], meta=meta, mdir=mdir, m=m, name=name,
+                               policy=cached_policy) -> None:
                     row = _jsonable(dict(record, **meta))
                     m.attempts.append(row)
                     with open(mdir / "attempts.jsonl", "a") as fh:
                         fh.write(json.dumps(row, ensure_ascii=False) + "\n")
+                    if isinstance(policy, ComparedPolicy):
+                        ids = {**meta, "attempt": row.get("attempt"), "fruit_id": row.get("fruit_id"),
+                               "success": row.get("success")}
+                        taken = [dict(ids, query=i, **q) for i, q in enumerate(policy.take())]
+                        query_records[name].extend(taken)
+                        with open(mdir / "queries.jsonl", "a") as fh:
+                            fh.writelines(json.dumps(_jsonable(q), ensure_ascii=False) + "\n" for q in taken)
                     bar.update(1)
 
                 drivers = None
@@ -577,6 +599,8 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
                     drivers = prof.build(seed=ep["noise_seed"])
                     if cached_policy is not None:
                         cached_policy.reset()
+                        if isinstance(cached_policy, ComparedPolicy):
+                            cached_policy.take()  # nothing of an episode that crashed mid-attempt
                         drivers.policy = cached_policy
                     m.policy_name = m.policy_name or getattr(drivers.policy, "name", type(drivers.policy).__name__)
                     variant = f"~{ep['variant']}" if ep["variant"] else ""
