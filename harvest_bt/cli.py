@@ -359,7 +359,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "defaults (6 fruits, leaf density 0.35, no clusters; datasets collected before 'mixed')")
     p.add_argument("--attempts", type=int, default=1, metavar="N",
                    help="attempts per canopy (default 1: a first attempt on a fresh canopy); N > 1 runs the harvest "
-                        "tree on to N attempts and keeps every successful one as an episode")
+                        "tree on to N attempts and keeps every successful one as an episode (with --learner: every "
+                        "attempt handed over, each at its own step)")
     p.add_argument("--no-resume", action="store_true", help="refuse an existing dataset instead of continuing it")
     p.add_argument("--overwrite", action="store_true", help="delete an existing dataset first")
     p.add_argument("--image-shape", type=int, nargs=2, metavar=("H", "W"), help="recorded image size (default 96 128)")
@@ -374,7 +375,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "back onto it; only that part is kept")
     p.add_argument("--handover", metavar="FIRST:LAST",
                    help="with --learner or --offset: the executed action at which the demonstrator takes over, "
-                        "drawn per try (default 12:72 with --learner, 1 to 6 s at 12 Hz; 20:52 with --offset)")
+                        "drawn per try and attempt (default 12:72 with --learner, 1 to 6 s at 12 Hz; 20:52 with --offset)")
     p.set_defaults(func=cmd_collect)
 
     p = sub.add_parser("merge-datasets", help="merge collected datasets into one (LeRobot's aggregate_datasets)")

@@ -262,5 +262,5 @@ def test_multi_attempt_collection_keeps_every_successful_attempt_as_its_own_epis
         with pytest.raises(ValueError, match="attempts must be an integer ≥ 1"):
             collect(tmp_path / "bad", 1, progress=False, attempts=bad)
     with pytest.raises(ValueError, match="take one attempt per canopy"):
-        collect(tmp_path / "bad", 1, progress=False, attempts=2, learner="shipped:hp-act")
+        collect(tmp_path / "bad", 1, progress=False, attempts=2, offset=(0.01, 0.02))
     assert not (tmp_path / "bad").exists()

@@ -10,7 +10,8 @@ import pytest
 
 from harvest_bt.learning.collect import LOG_FILE, collect, handover_step
 from harvest_bt.learning.features import ENV_KEY, STATE_KEY
-from harvest_bt.learning.handover import HandoverPolicy, OffsetDemonstrator, draw_offset, offset_vector, state_after
+from harvest_bt.learning.handover import (AttemptProgress, HandoverPolicy, OffsetDemonstrator, draw_offset,
+                                         offset_vector, state_after)
 from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
 
 SHAPE = (48, 64)
@@ -84,6 +85,50 @@ def test_handover_steps_are_drawn_per_try_in_the_range():
     steps = [handover_step(s, (12, 72)) for s in range(200)]
     assert min(steps) >= 12 and max(steps) <= 72 and len(set(steps)) > 30
     assert steps == [handover_step(s, (12, 72)) for s in range(200)] and handover_step(5, (30, 30)) == 30
+    # every attempt of a try its own draw; the first attempt's is the one-attempt draw
+    assert steps == [handover_step(s, (12, 72), attempt=1) for s in range(200)]
+    later = [handover_step(7, (12, 72), attempt=a) for a in range(1, 41)]
+    assert min(later) >= 12 and max(later) <= 72 and len(set(later)) > 15
+    assert later == [handover_step(7, (12, 72), attempt=a) for a in range(1, 41)]
+
+
+def test_the_handover_step_can_follow_the_attempt_in_progress():
+    learner, expert = Constant([0.001, 0, 0, 0, 0, 0, 1.0]), Constant([0, 0.002, 0, 0, 0, 0, 1.0])
+    state = {"attempt": 1, "steps": 0}
+    policy = HandoverPolicy(learner, expert, lambda: {1: 30, 2: 60}[state["attempt"]],
+                            steps_executed=lambda: state["steps"])
+    x_t, e_t = np.array([0.3, 0.0, 0.5, 0.0, 0.0, 0.0, 1.0]), np.array([0.3, 0.1, 0, 0.6, 0.1, 0.5, 1, 0.9])
+    assert policy.handover_step == 30 and np.sum(policy.predict(None, x_t, e_t)[:, 0] == 0.001) == 30
+    state.update(steps=40)
+    assert policy.handed_over
+    state.update(attempt=2, steps=0)  # the next attempt starts: the learner again, to its own step
+    assert not policy.handed_over and policy.handover_step == 60
+    assert np.sum(policy.predict(None, x_t, e_t)[:, 0] == 0.001) == 60 and "per attempt" in policy.name
+
+
+def test_attempt_progress_counts_the_frames_of_the_attempt_in_progress():
+    import py_trees
+    from types import SimpleNamespace
+
+    from harvest_bt import blackboard as bbk
+
+    py_trees.blackboard.Blackboard.clear()
+    recorder = SimpleNamespace(frames=[])
+    progress = AttemptProgress(recorder)
+    assert progress.attempt() == 0 and progress.steps() == 0  # nothing started yet
+    writer = py_trees.blackboard.Client(name="test-writer")
+    for key in (bbk.ATTEMPT_INDEX, bbk.T_START):
+        writer.register_key(key=key, access=py_trees.common.Access.WRITE)
+    writer.set(bbk.ATTEMPT_INDEX, 1)
+    writer.set(bbk.T_START, 1.0)
+    recorder.frames = [SimpleNamespace(stamp=1.0 + i / 12) for i in range(30)]  # attempt 1: 30 actions
+    assert progress.attempt() == 1 and progress.steps() == 30
+    writer.set(bbk.ATTEMPT_INDEX, 2)
+    writer.set(bbk.T_START, 9.0)  # attempt 2 starts after retract, bin and home
+    assert progress.steps() == 0
+    recorder.frames += [SimpleNamespace(stamp=9.0 + i / 12) for i in range(7)]
+    assert progress.attempt() == 2 and progress.steps() == 7
+    py_trees.blackboard.Blackboard.clear()
 
 
 def test_collect_with_a_learner_keeps_the_demonstrators_part_from_the_handover(tmp_path):
@@ -117,6 +162,36 @@ def test_collect_with_a_learner_keeps_the_demonstrators_part_from_the_handover(t
         collect(recovery, 2, seed=3, progress=False, image_shape=SHAPE, masks=False)
     with pytest.raises(ValueError, match="handover must be"):
         collect(tmp_path / "x", 1, progress=False, learner="shipped:hp-act", handover=(30, 10))
+
+
+def test_collect_with_a_learner_and_attempts_hands_every_attempt_over_at_its_own_step(tmp_path):
+    from harvest_bt.learning.features import REPO_ID
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root = tmp_path / "later"
+    report = collect(root, 2, seed=3, progress=False, image_shape=SHAPE, masks=False, attempts=3,
+                     learner="shipped:hp-act", handover=(15, 40), max_tries=3)
+    entries = [json.loads(line) for line in (root / LOG_FILE).read_text().splitlines()]
+    first_try = [e for e in entries if e["try"] == entries[0]["try"]]
+    assert [e["attempt"] for e in first_try] == [1, 2, 3], entries
+    for e in entries:  # each attempt handed over at its own draw, counted from its own start
+        assert e["handover_step"] == handover_step(e["seed"], (15, 40), e["attempt"])
+        if e["kept"]:
+            assert e["learner_steps"] == e["handover_step"]
+    assert len({e["handover_step"] for e in entries}) > 1
+    kept = [e for e in entries if e["kept"]]
+    assert report.kept == len(kept) >= 2 and any(e["attempt"] > 1 for e in kept), entries
+    collect(tmp_path / "plain", 1, seed=3, progress=False, image_shape=SHAPE, masks=False)
+    home = LeRobotDataset(REPO_ID, root=tmp_path / "plain")[0][STATE_KEY].numpy()[:3]  # every attempt starts there
+    ds = LeRobotDataset(REPO_ID, root=root)
+    for ep, e in enumerate(kept):
+        start, end = ds.meta.episodes["dataset_from_index"][ep], ds.meta.episodes["dataset_to_index"][ep]
+        assert end - start == e["frames"]
+        x0, env0 = ds[int(start)][STATE_KEY].numpy(), ds[int(start)][ENV_KEY].numpy()
+        moved = np.linalg.norm(x0[:3] - home)  # the learner's h actions from home, not the demonstrator's start
+        assert 0.03 < moved < 0.35, (e, moved)
+        assert np.allclose(env0[:3], env0[3:6] - x0[:3], atol=1e-5)  # eq. (9) at the handover pose
+    assert json.loads((root / "collect_config.json").read_text())["attempts"] == 3
 
 
 @pytest.mark.parametrize("argv, says", [

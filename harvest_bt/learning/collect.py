@@ -20,6 +20,10 @@ Recovery demonstrations (``learner=CKPT``, ``harvest-bt collect --learner``): ea
 driven by the learned policy for its first ``h`` executed actions, ``h`` drawn per try from
 ``handover`` (seeded by the try), and by the demonstrator from there (:class:`~.handover.HandoverPolicy`);
 the episode kept is the demonstrator's part alone, frames ``h`` onward, when the attempt succeeds.
+With ``attempts: N`` > 1 every attempt is handed over, each at its own step ``h`` drawn from
+``handover`` (seeded by the try and the attempt, :func:`handover_step`), counted from that attempt's
+start: recovery demonstrations from the states the learner reaches on later attempts, where the
+shipped policy fails most.
 Such a dataset is trained on together with ordinary demonstrations (``harvest-bt merge-datasets``).
 Offset recovery demonstrations (``offset=(min, max)``, ``harvest-bt collect --offset``): the same, with
 the scripted demonstrator aiming a distance drawn per try from ``offset`` (m) off the approach line
@@ -304,10 +308,13 @@ class _Try:
     failed_before_handover: bool | None = None  # for a failed recovery try
 
 
-def handover_step(seed: int, handover: tuple[int, int]) -> int:
-    """The handover step of the try seeded ``seed``: uniform in ``handover`` = (first, last), inclusive."""
+def handover_step(seed: int, handover: tuple[int, int], attempt: int = 1) -> int:
+    """The handover step of attempt ``attempt`` (1, 2, …) of the try seeded ``seed``: uniform in
+    ``handover`` = (first, last), inclusive; each attempt its own draw (the first attempt's is the
+    draw a one-attempt collection makes)."""
     first, last = handover
-    return int(np.random.default_rng([int(seed), 0x4A5D]).integers(first, last + 1))
+    key = [int(seed), 0x4A5D] if int(attempt) <= 1 else [int(seed), 0x4A5D, int(attempt)]
+    return int(np.random.default_rng(key).integers(first, last + 1))
 
 
 def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], overrides: dict[str, Any],
@@ -352,12 +359,19 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
         learner = OffsetDemonstrator(make_policy({"type": "demonstrator"}, float(FPS), seed, settings.get("demonstrator")),
                                      *result.offset)
     if learner is not None:
-        from .handover import HandoverPolicy
+        from .handover import AttemptProgress, HandoverPolicy
 
         start = result.handover_step = handover_step(seed, settings["handover"])
         learner.reset()
-        drivers.policy = HandoverPolicy(learner, drivers.policy, start,
-                                        steps_executed=lambda: len(recorder.frames) + recorder.rejected)
+        if settings["attempts"] > 1:  # a handover on every attempt, each at its own step
+            progress = AttemptProgress(recorder)
+            drivers.policy = HandoverPolicy(
+                learner, drivers.policy,
+                lambda: handover_step(seed, settings["handover"], max(progress.attempt(), 1)),
+                steps_executed=progress.steps)
+        else:
+            drivers.policy = HandoverPolicy(learner, drivers.policy, start,
+                                            steps_executed=lambda: len(recorder.frames) + recorder.rejected)
     try:
         with recorder:
             report = run_tree(library, settings["tree"], drivers, out_dir=None, overrides=overrides,
@@ -379,6 +393,8 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
         one.frames = recorder.frames if len(report.attempts) == 1 else _frames_of(recorder.frames, attempt)
         if i:
             one.record_s = 0.0  # the try's recording time is counted once
+        if learner is not None:
+            start = one.handover_step = handover_step(seed, settings["handover"], int(attempt.get("attempt", i + 1)))
         one.learner_steps = min(start, len(one.frames))
         one.success = bool(attempt.get("success"))
         if not one.success:
@@ -444,10 +460,9 @@ def _settings(seed: int, options: dict[str, Any]) -> dict[str, Any]:
         if not (np.isfinite(low) and np.isfinite(high) and 0 <= low <= high <= 0.1):
             raise ValueError(f"offset must be 0 ≤ min ≤ max ≤ 0.1 m, got {offset!r}")
         settings["offset"] = (low, high)
-    recovery = settings["learner"] is not None or offset is not None
-    if attempts > 1 and recovery:
-        raise ValueError("recovery demonstrations (learner, offset) take one attempt per canopy (attempts 1), "
-                         f"got attempts {attempts}")
+    if attempts > 1 and offset is not None:
+        raise ValueError("offset recovery demonstrations take one attempt per canopy (attempts 1; the offset is "
+                         f"drawn per try), got attempts {attempts}")
     if settings["layouts"] not in ("mixed", "fixed"):
         raise ValueError(f"layouts must be 'mixed' or 'fixed', got {settings['layouts']!r}")
     if settings["targets"] not in ("varied", "scheduler"):

@@ -31,7 +31,9 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import py_trees
 
+from harvest_bt import blackboard as bbk
 from harvest_bt.drivers.demonstrator import approach_axis
 from harvest_bt.method.state import ee_state, harvest_point_state
 from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
@@ -54,21 +56,29 @@ class HandoverPolicy:
 
     ``steps_executed`` tells how many actions the arm has executed in this attempt (the recorder's
     count: :class:`~.recorder.DemoRecorder`), so the handover does not depend on the tree's k.
+    ``handover_step`` is a step, or a callable giving the step of the attempt in progress (a handover
+    on every attempt of a multi-attempt run: :class:`AttemptProgress`).
     A learner chunk that is malformed or not finite is returned as it is, for QueryPolicy to refuse
     (the attempt fails, the try is dropped). ``uses_masks`` follows the learner (the act-mask
     baseline needs the mask image; the demonstrator never looks at it).
     """
 
-    def __init__(self, learner: Any, expert: Any, handover_step: int, steps_executed: Callable[[], int]) -> None:
-        if int(handover_step) < 0:
+    def __init__(self, learner: Any, expert: Any, handover_step: int | Callable[[], int],
+                 steps_executed: Callable[[], int]) -> None:
+        if not callable(handover_step) and int(handover_step) < 0:
             raise ValueError(f"handover_step must be ≥ 0, got {handover_step}")
         self.learner, self.expert = learner, expert
-        self.handover_step = int(handover_step)
+        self._handover_step = handover_step if callable(handover_step) else (lambda step=int(handover_step): step)
         self.steps_executed = steps_executed
         self.uses_masks = bool(getattr(learner, "uses_masks", False))
         self.chunk_size = int(getattr(expert, "chunk_size", 100))
-        self.name = f"handover ({getattr(learner, 'name', 'learner')} → {getattr(expert, 'name', 'expert')} " \
-                    f"at step {self.handover_step})"
+        at = "a step drawn per attempt" if callable(handover_step) else f"step {int(handover_step)}"
+        self.name = f"handover ({getattr(learner, 'name', 'learner')} → {getattr(expert, 'name', 'expert')} at {at})"
+
+    @property
+    def handover_step(self) -> int:
+        """The handover step of the attempt in progress."""
+        return int(self._handover_step())
 
     def reset(self) -> None:
         for policy in (self.learner, self.expert):
@@ -96,6 +106,42 @@ class HandoverPolicy:
         e_after = harvest_point_state(P_hat, x_after[:3], bool(e_t[6] > 0.5), float(e_t[7]))
         tail = np.asarray(self.expert.predict(rgb, x_after, e_after), dtype=float)
         return np.concatenate([head, tail])[:max(len(chunk), self.chunk_size)]
+
+
+class AttemptProgress:
+    """Where the attempt in progress of a multi-attempt run stands, for a handover on every attempt:
+    its number (1, 2, …: the blackboard's attempt index, which StartAttempt counts) and the actions
+    executed in it (the recorder's frames stamped since the attempt's start, ``/target/t_start``).
+
+    An action the motion driver rejects is not a frame and is not counted: it ends the attempt.
+    """
+
+    def __init__(self, recorder: Any) -> None:
+        self.recorder = recorder
+        self._client: py_trees.blackboard.Client | None = None
+
+    def _blackboard(self) -> py_trees.blackboard.Client:
+        # Created on first use: run_tree clears py_trees' process-wide blackboard before it ticks.
+        if self._client is None:
+            client = py_trees.blackboard.Client(name="harvest-bt-attempt-progress")
+            for key in (bbk.ATTEMPT_INDEX, bbk.T_START):
+                client.register_key(key=key, access=py_trees.common.Access.READ)
+            self._client = client
+        return self._client
+
+    def _read(self, key: str, default: float) -> float:
+        bb = self._blackboard()
+        value = bb.get(key) if bb.exists(key) else None
+        return default if value is None else float(value)
+
+    def attempt(self) -> int:
+        """The number of the attempt in progress (1 for the first; 0 before any started)."""
+        return int(self._read(bbk.ATTEMPT_INDEX, 0))
+
+    def steps(self) -> int:
+        """Actions executed in the attempt in progress."""
+        t_start = self._read(bbk.T_START, float("-inf"))
+        return sum(1 for frame in self.recorder.frames if frame.stamp >= t_start)
 
 
 def offset_vector(P: np.ndarray, magnitude: float, angle: float) -> np.ndarray:
