@@ -480,9 +480,9 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     from harvest_bt.drivers.profiles import load_profile
     from harvest_bt.drivers.sim.profile import make_policy
     from harvest_bt.run import run_tree
+    from harvest_bt.tree.loader import TreeLibrary, default_tree_paths
 
     from .query_log import ComparedPolicy, lateral_gain
-    from harvest_bt.tree.loader import TreeLibrary, default_tree_paths
 
     t_start = time.perf_counter()
     out_dir = Path(out_dir)

@@ -34,9 +34,10 @@ import numpy as np
 import py_trees
 
 from harvest_bt import blackboard as bbk
-from harvest_bt.drivers.demonstrator import approach_axis
 from harvest_bt.method.state import ee_state, harvest_point_state
 from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
+
+from .query_log import approach_frame
 
 
 def state_after(x_t: np.ndarray, actions: np.ndarray) -> np.ndarray:
@@ -147,9 +148,7 @@ class AttemptProgress:
 def offset_vector(P: np.ndarray, magnitude: float, angle: float) -> np.ndarray:
     """The displacement ``magnitude`` (m) perpendicular to the approach axis at P, at ``angle`` (rad)
     from the horizontal side direction (z × axis) towards up: 0 moves the aim sideways, π/2 up."""
-    axis = approach_axis(np.asarray(P, dtype=float))
-    side = np.cross([0.0, 0.0, 1.0], axis)
-    up = np.cross(axis, side)
+    _, side, up = approach_frame(P)
     return float(magnitude) * (np.cos(angle) * side + np.sin(angle) * up)
 
 
