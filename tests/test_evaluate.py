@@ -71,7 +71,8 @@ def test_demonstrator_cases_and_tables(evaluated):
     assert [r["method"] for r in rows] == ["demonstrator", "missing", "crashy"]
     assert float(rows[0]["success_rate"]) == pytest.approx(expected["success_rate"])
     md = (out / "table1.md").read_text()
-    assert f"| demonstrator | {ev.fmt_pct(expected['success_rate'])} | {ev.fmt_pct(expected['approach_rate'])} | " \
+    assert f"| demonstrator | {ev.fmt_pct(expected['success_rate'])} | {ev.fmt_interval(expected['success_ci95'])} | " \
+           f"{ev.fmt_pct(expected['approach_rate'])} | " \
            f"{ev.fmt_s(expected['mean_cycle_time_s'])} | 3 |" in md
 
     table2 = json.loads((out / "table2.json").read_text())
@@ -118,18 +119,25 @@ def test_markdown_dash_for_undefined_cycle_time(tmp_path):
     methods = {"act-rgb": ev.MethodResult("act-rgb", "ckpt", attempts=[_attempt(False, 0.1), _attempt(False, 0.6)]),
                "hp-act": ev.MethodResult("hp-act", "ckpt2", attempts=[_attempt(True, 0.1, 11.64), _attempt(False, 0.8)])}
     md = ev.table1_markdown(methods, cases=2)
-    assert "| act-rgb | 0 | 100 | — | 2 | closed_early ×2 |" in md
-    assert "| hp-act | 50 | 100 | 11.6 | 2 | closed_early ×1 |" in md
+    # Wilson 95 % intervals: 0 of 2 → 0–66 %, 1 of 2 → 9–91 %, 1 of 1 → 21–100 %
+    assert "| act-rgb | 0 | 0–66 | 100 | — | 2 | closed_early ×2 |" in md
+    assert "| hp-act | 50 | 9–91 | 100 | 11.6 | 2 | closed_early ×1 |" in md
     t2 = ev.table2_markdown(methods)
-    assert "| φ ∈ [0.00, 0.25) | 100 | 100 | 11.6 | 1 |" in t2
-    assert "| φ ∈ [0.25, 0.50) | — | — | — | 0 |" in t2
+    assert "| φ ∈ [0.00, 0.25) | 100 | 21–100 | 100 | 11.6 | 1 |" in t2
+    assert "| φ ∈ [0.25, 0.50) | — | — | — | — | 0 |" in t2
     files = ev.write_tables(methods, tmp_path, cases=2)
     assert all(p.exists() for p in files.values())
     assert json.loads(files["table1_json"].read_text())["methods"][0]["mean_cycle_time_s"] is None
+    rows = list(csv.DictReader(files["table1_csv"].open()))
+    assert float(rows[1]["success_ci95_low"]) == pytest.approx(0.0945, abs=1e-4)
+    assert float(rows[1]["success_ci95_high"]) == pytest.approx(0.9055, abs=1e-4)
+    bins = list(csv.DictReader(files["table2_csv"].open()))
+    assert bins[1]["success_ci95_low"] == "" and bins[1]["attempts"] == "0"  # no attempts: no interval
 
 
 def test_formatting_and_parsing():
     assert ev.fmt_pct(0.88) == "88" and ev.fmt_pct(0.885) == "88.5" and ev.fmt_pct(None) == "—"
+    assert ev.fmt_interval([0.7672, 0.9069]) == "77–91" and ev.fmt_interval(None) == "—"
     assert ev.fmt_s(21.54) == "21.5" and ev.fmt_s(None) == "—"
     assert ev.parse_methods("hp-act=runs/train-hp-act, act-rgb=runs/a,demonstrator") == {
         "hp-act": "runs/train-hp-act", "act-rgb": "runs/a", "demonstrator": None}

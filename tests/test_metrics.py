@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from harvest_bt.metrics import phi_bin, reason_kind, summarise
+from harvest_bt.metrics import phi_bin, reason_kind, summarise, wilson_interval
 
 
 def _attempt(success: bool, approach: bool | None, phi: float, reason: str | None = None,
@@ -50,3 +50,24 @@ def test_phi_bin_edges() -> None:
 def test_summarise_without_successes_has_no_cycle_time() -> None:
     s = summarise([_attempt(False, False, 0.1, "knocked off")])
     assert s["mean_cycle_time_s"] is None and s["success_rate"] == 0.0
+
+
+def test_wilson_interval_hand_computed() -> None:
+    # 85 of 100: centre (85 + 1.96²/2) / (100 + 1.96²) = 0.8371, half-width
+    # 1.96·sqrt(0.85·0.15/100 + 1.96²/40000) / (1 + 1.96²/100) = 0.0699
+    lo, hi = wilson_interval(85, 100)
+    assert lo == pytest.approx(0.7672, abs=1e-4) and hi == pytest.approx(0.9069, abs=1e-4)
+    # at 0 of n the interval starts at 0 and is not empty: [0, z²/(n + z²)]
+    assert wilson_interval(0, 2) == pytest.approx((0.0, 1.96 ** 2 / (2 + 1.96 ** 2)))
+    lo, hi = wilson_interval(13, 13)
+    assert hi == pytest.approx(1.0) and lo == pytest.approx(13 / (13 + 1.96 ** 2))
+    assert wilson_interval(0, 0) is None
+    with pytest.raises(ValueError):
+        wilson_interval(3, 2)
+
+
+def test_summarise_gives_the_success_interval_overall_and_per_bin() -> None:
+    s = summarise([_attempt(True, True, 0.1, cycle=10.0), _attempt(False, True, 0.1, "knocked off")])
+    assert s["success_ci95"] == pytest.approx(list(wilson_interval(1, 2)))
+    assert s["by_occlusion"][0]["success_ci95"] == pytest.approx(list(wilson_interval(1, 2)))
+    assert s["by_occlusion"][1]["success_ci95"] is None

@@ -244,6 +244,13 @@ def fmt_pct(x: float | None) -> str:
     return f"{p:.0f}" if p == int(p) else f"{p:.1f}"
 
 
+def fmt_interval(interval: Sequence[float] | None) -> str:
+    """A rate's interval as whole percents, ``77–91``; ``—`` when undefined."""
+    if interval is None:
+        return DASH
+    return f"{100.0 * interval[0]:.0f}–{100.0 * interval[1]:.0f}"
+
+
 def fmt_s(x: float | None) -> str:
     return DASH if x is None else f"{x:.1f}"
 
@@ -281,21 +288,22 @@ def table1_rows(methods: dict[str, MethodResult], cases: int) -> list[dict[str, 
         rows.append({"method": name, "spec": m.spec, "policy": m.policy_name,
                      "status": "failed" if m.failed else ("complete" if s["attempts"] >= cases else "incomplete"),
                      "error": m.error, "attempts": s["attempts"], "cases": cases, "successes": s["successes"],
-                     "success_rate": s["success_rate"], "approach_rate": s["approach_rate"],
-                     "mean_cycle_time_s": s["mean_cycle_time_s"], "failure_reasons": s["failure_reasons"],
+                     "success_rate": s["success_rate"], "success_ci95": s["success_ci95"],
+                     "approach_rate": s["approach_rate"], "mean_cycle_time_s": s["mean_cycle_time_s"], "failure_reasons": s["failure_reasons"],
                      "episodes": len(m.episodes), "wall_s": round(m.wall_s, 2)})
     return rows
 
 
 def table1_markdown(methods: dict[str, MethodResult], cases: int) -> str:
-    lines = ["| Method | Success (%) | Approach Success (%) | Cycle time (s) | Attempts | Failure reasons |",
-             "|---|:-:|:-:|:-:|:-:|---|"]
+    lines = ["| Method | Success (%) | 95 % CI | Approach Success (%) | Cycle time (s) | Attempts | Failure reasons |",
+             "|---|:-:|:-:|:-:|:-:|:-:|---|"]
     for row in table1_rows(methods, cases):
         attempts = str(row["attempts"]) if row["attempts"] >= cases else f"{row['attempts']} of {cases}"
         if row["status"] == "failed":
-            cells = [row["method"], f"failed: {row['error']}", DASH, DASH, attempts, _reasons(row)]
+            cells = [row["method"], f"failed: {row['error']}", DASH, DASH, DASH, attempts, _reasons(row)]
         else:
-            cells = [row["method"], fmt_pct(row["success_rate"]), fmt_pct(row["approach_rate"]),
+            cells = [row["method"], fmt_pct(row["success_rate"]), fmt_interval(row["success_ci95"]),
+                     fmt_pct(row["approach_rate"]),
                      fmt_s(row["mean_cycle_time_s"]), attempts, _reasons(row)]
         lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     return "\n".join(lines) + "\n"
@@ -307,6 +315,7 @@ def table2_rows(methods: dict[str, MethodResult]) -> list[dict[str, Any]]:
         for b in _bins(m.attempts):
             rows.append({"method": name, "status": "failed" if m.failed else "ok", "phi_range": b["phi_range"],
                          "attempts": b["attempts"], "successes": b["successes"], "success_rate": b["success_rate"],
+                         "success_ci95": b["success_ci95"],
                          "approach_rate": b["approach_rate"], "mean_cycle_time_s": b["mean_cycle_time_s"]})
     return rows
 
@@ -317,10 +326,11 @@ def table2_markdown(methods: dict[str, MethodResult]) -> str:
     for name, m in methods.items():
         out.append(f"### {name}" + (f" (failed: {_cell(m.error)})" if m.failed else ""))
         out.append("")
-        out.append("| Occlusion level | Success (%) | Approach Success (%) | Avg. (s) | Attempts |")
-        out.append("|---|:-:|:-:|:-:|:-:|")
+        out.append("| Occlusion level | Success (%) | 95 % CI | Approach Success (%) | Avg. (s) | Attempts |")
+        out.append("|---|:-:|:-:|:-:|:-:|:-:|")
         for r in (r for r in rows if r["method"] == name):
             out.append("| " + " | ".join([phi_label(*r["phi_range"]), fmt_pct(r["success_rate"]),
+                                          fmt_interval(r["success_ci95"]),
                                           fmt_pct(r["approach_rate"]), fmt_s(r["mean_cycle_time_s"]),
                                           str(r["attempts"])]) + " |")
         out.append("")
@@ -328,6 +338,11 @@ def table2_markdown(methods: dict[str, MethodResult]) -> str:
 
 
 def _csv(rows: list[dict[str, Any]], columns: list[str]) -> str:
+    """Rows as CSV; ``success_ci95`` becomes two numeric columns, ``success_ci95_low`` and ``_high``."""
+    rows = [dict(r, success_ci95_low=(r.get("success_ci95") or [None, None])[0],
+                 success_ci95_high=(r.get("success_ci95") or [None, None])[1]) for r in rows]
+    columns = [c for col in columns for c in
+               (("success_ci95_low", "success_ci95_high") if col == "success_ci95" else (col,))]
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(columns)
@@ -420,7 +435,7 @@ def write_tables(methods: dict[str, MethodResult], out_dir: Path, cases: int, ex
              if extra.get("layouts") else "")
     _write_text_atomic(files["table1_md"], "# Table I: harvesting performance\n\n" + where
                        + table1_markdown(methods, cases))
-    _write_text_atomic(files["table1_csv"], _csv(rows1, ["method", "status", "success_rate", "approach_rate",
+    _write_text_atomic(files["table1_csv"], _csv(rows1, ["method", "status", "success_rate", "success_ci95", "approach_rate",
                                                          "mean_cycle_time_s", "attempts", "successes", "cases",
                                                          "failure_reasons", "error", "spec", "policy"]))
     _write_text_atomic(files["table1_json"], json.dumps({"cases": cases, **extra, "methods": rows1},
@@ -428,7 +443,8 @@ def write_tables(methods: dict[str, MethodResult], out_dir: Path, cases: int, ex
     rows2 = table2_rows(methods)
     _write_text_atomic(files["table2_md"], "# Table II: by occlusion index φ\n\n" + where + table2_markdown(methods))
     _write_text_atomic(files["table2_csv"], _csv(rows2, ["method", "status", "phi_range", "attempts", "successes",
-                                                         "success_rate", "approach_rate", "mean_cycle_time_s"]))
+                                                         "success_rate", "success_ci95", "approach_rate",
+                                                         "mean_cycle_time_s"]))
     _write_text_atomic(files["table2_json"], json.dumps({**extra, "bins": [list(b) for b in PHI_BINS],
                                                          "rows": rows2},
                                                         indent=1, ensure_ascii=False))
