@@ -28,6 +28,13 @@ def approach_axis(P: np.ndarray) -> np.ndarray:
     return radial / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
 
 
+def approach_frame(P: np.ndarray) -> np.ndarray:
+    """Rows: the approach axis at P, the sideways direction z × axis, and up (axis × side)."""
+    axis = approach_axis(np.asarray(P, dtype=float))
+    side = np.cross([0.0, 0.0, 1.0], axis)
+    return np.stack([axis, side, np.cross(axis, side)])
+
+
 def grasp_orientation(axis: np.ndarray) -> np.ndarray:
     """R_BE with the tool z along ``axis`` and x down, so the fingers (±y_E) open horizontally and the
     wrist camera (mounted on the −x_E side of the hand) looks from above the gripper, image upright."""

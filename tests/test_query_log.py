@@ -8,8 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from harvest_bt.learning.query_log import ComparedPolicy, approach_frame, lateral_gain, query_record
+from harvest_bt.learning.query_log import ComparedPolicy, approach_frame, lateral_gain, query_record, turn_taken
+from harvest_bt.drivers.demonstrator import grasp_orientation
 from harvest_bt.method.state import harvest_point_state
+from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
 
 
 def test_the_approach_frame_is_axis_side_up():
@@ -24,11 +26,17 @@ def test_a_query_record_in_the_approach_frame():
     chunk = np.tile([0.002, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0], (100, 1))
     reference = np.tile([0.002, -0.0002, 0.0, 0.0, 0.0, 0.01, 1.0], (100, 1))
     reference[10:, 6] = 0.0  # closes from step 10
-    r = query_record(e_t, chunk, reference, executed=50)
+    # the hand turned 0.5 rad about z away from the grasp orientation at P̂ (approach axis x)
+    R_hand = rotvec_to_matrix(np.array([0.0, 0.0, -0.5])) @ grasp_orientation(np.eye(3)[0])
+    x_t = np.concatenate([p, matrix_to_rotvec(R_hand), [1.0]])
+    r = query_record(e_t, x_t, chunk, reference, executed=50)
     assert r["offset"] == pytest.approx([0.1, -0.01, -0.02], abs=1e-6)
     assert r["policy"] == pytest.approx([0.1, 0.0, 0.0], abs=1e-9) and r["policy_close"] is None
     assert r["reference"] == pytest.approx([0.1, -0.01, 0.0], abs=1e-9) and r["reference_close"] == 10
     assert r["rotation_deg"] == pytest.approx(np.degrees(0.5), abs=0.01)  # 50 × 0.01 rad about z
+    assert r["turn_left_deg"] == pytest.approx(np.degrees(0.5), abs=0.01)
+    assert r["policy_turn_left_deg"] == pytest.approx(np.degrees(0.5), abs=0.01)  # did not turn
+    assert r["reference_turn_left_deg"] == pytest.approx(0.0, abs=0.01)  # turned the whole way
 
 
 def test_the_lateral_gain_is_the_slope_over_queries_near_the_fruit():
@@ -41,6 +49,18 @@ def test_the_lateral_gain_is_the_slope_over_queries_near_the_fruit():
     assert gain == {"queries": 4, "policy": 0.5, "reference": 1.0, "near_m": [0.0, 0.08]}
     assert lateral_gain(near[:2] + far) is None  # too few
     assert lateral_gain([rec(0.05, 0.01, 0.0, 0.01)] * 3) is None  # no spread
+
+
+def test_the_turn_taken_is_the_mean_share_of_the_turn_left():
+    def rec(left, policy_left, reference_left):
+        return {"turn_left_deg": left, "policy_turn_left_deg": policy_left, "reference_turn_left_deg": reference_left}
+
+    rows = [rec(20.0, 20.0, 0.0), rec(10.0, 5.0, 0.0), rec(10.0, 12.0, 1.0), rec(2.0, 0.0, 0.0)]  # the last: < 5°
+    taken = turn_taken(rows)
+    assert taken["queries"] == 3 and taken["min_turn_deg"] == 5.0
+    assert taken["policy"] == pytest.approx((0.0 + 0.5 - 0.2) / 3, abs=1e-3)  # none, half, 2° away
+    assert taken["reference"] == pytest.approx((1.0 + 1.0 + 0.9) / 3, abs=1e-3)
+    assert turn_taken([rec(2.0, 2.0, 0.0)]) is None and turn_taken([{"offset": [0, 0, 0]}]) is None
 
 
 class Fixed:
@@ -99,3 +119,5 @@ def test_eval_queries_show_a_policy_that_ignores_the_offset(tmp_path):
     assert all(abs(r["policy"][1]) < 0.005 and abs(r["reference"][1]) > 0.01 for r in near)
     state = json.loads((tmp_path / "eval.json").read_text())
     assert set(state["lateral_gain"]) == {"offset"} and not (tmp_path / "demo" / "queries.jsonl").exists()
+    taken = state["turn_taken"]["offset"]  # both turn the hand from home onto (about) the grasp orientation
+    assert taken["queries"] >= 1 and taken["policy"] > 0.8 and taken["reference"] > 0.9

@@ -265,6 +265,10 @@ def test_pushing_into_a_fruit_knocks_it_off(w):
     w.set_arm_q(q)
     w.set_gripper_opening(0.0, instant=True)
     w.step(300)
+    from harvest_bt.drivers.sim.devices import SimReferee
+
+    referee = SimReferee(w, _StubGripper())
+    referee.begin_attempt(fruit.id)
     touched = False
     n = 150
     for k in range(1, n + 1):  # drive the closed fingers 7 cm past the centre at 0.1 m/s
@@ -272,11 +276,17 @@ def test_pushing_into_a_fruit_knocks_it_off(w):
         w.set_arm_targets(q_new, (q_new - q) * 125, duration=1 / 125)
         q = q_new
         w.step(4)
+        referee.observe()
         s = w.fruit_state(fruit.id)
         touched |= s.touching_fingers or s.touching_arm or not s.attached
     s = w.fruit_state(fruit.id)
     assert touched
     assert not s.attached and s.detached_at is not None
+    verdict = referee.judge("failure", None)
+    assert verdict["reason"] == "knocked off"
+    hand = verdict["knock_off"]  # closed fingers on the line through the centre, tool on the approach axis
+    assert hand["gripper_opening"] < 0.1 and hand["tool_axis_deg"] < 3.0 and hand["orientation_error_deg"] < 3.0
+    assert abs(hand["tcp_offset_m"][1]) < 0.005 and 0.0 < hand["t_s"] <= n / 125 + 1e-6
 
 
 def test_a_480_hz_physics_step_is_stable_too():
@@ -336,6 +346,21 @@ class _StubWorld:
     def tcp_fruit_distance(self, fruit_id):
         return 0.0
 
+    time = 0.0
+    tcp = np.eye(4)
+
+    def fruit_centre(self, fruit_id):
+        return np.array([0.6, 0.0, 0.5])
+
+    def fruit_radius(self, fruit_id):
+        return 0.04
+
+    def fruit_stem_anchor(self, fruit_id):
+        return np.array([0.6, 0.0, 0.6])  # straight above: P is 15° below the equator, towards the base
+
+    def tcp_pose(self):
+        return self.tcp
+
 
 class _StubGripper:
     held = None
@@ -362,3 +387,33 @@ def test_referee_names_a_fruit_held_and_lost_on_the_way_dropped_not_empty():
     assert verdict["reason"] == "dropped" and verdict["knocked_off"] == []
     world.binned = {1}               # the same attempt with the fruit in the bin is a success
     assert referee.judge("success", None)["success"] is True
+
+
+def test_referee_says_where_the_hand_was_when_the_target_was_knocked_off():
+    from harvest_bt.drivers.demonstrator import grasp_orientation
+    from harvest_bt.drivers.sim.devices import SimReferee
+    from harvest_bt.method.transforms import rotvec_to_matrix
+
+    world, gripper = _StubWorld(), _StubGripper()
+    referee = SimReferee(world, gripper)
+    referee.begin_attempt(1)
+    # the fruit at (0.6, 0, 0.5), r = 4 cm, stem straight up: P = centre + r(−cos 15°, 0, −sin 15°);
+    # the approach frame there is x (along), y (sideways), z (up)
+    P = np.array([0.6 - 0.04 * math.cos(math.radians(15)), 0.0, 0.5 - 0.04 * math.sin(math.radians(15))])
+    world.tcp = np.eye(4)
+    world.tcp[:3, :3] = rotvec_to_matrix(np.array([0.0, 0.0, math.radians(10)])) @ grasp_orientation(np.eye(3)[0])
+    world.tcp[:3, 3] = P + np.array([0.01, 0.015, -0.002])  # 1 cm in, 1.5 cm to the side, turned 10° about up
+    world.time = 2.5
+    referee.observe()                # still on its magnet: the hand is noted
+    world.attached, world.time = {2}, 2.5 + 1 / 12
+    world.tcp[:3, 3] += 0.01         # the hand goes on; the fruit has left its magnet, not held
+    referee.observe()
+    verdict = referee.judge("failure", "budget exceeded")
+    assert verdict["reason"] == "knocked off" and verdict["knocked_off"] == [1]
+    hand = verdict["knock_off"]      # where the hand was the last period the fruit still hung
+    assert hand["tcp_offset_m"] == pytest.approx([0.01, 0.015, -0.002], abs=1e-4)
+    assert hand["orientation_error_deg"] == pytest.approx(10.0, abs=0.01)
+    assert hand["tool_axis_deg"] == pytest.approx(10.0, abs=0.01)  # a turn about up tilts the tool axis
+    assert hand["gripper_opening"] == pytest.approx(0.08) and hand["t_s"] == pytest.approx(2.5)
+    referee.begin_attempt(2)         # a new attempt starts clean
+    assert referee.judge("failure", None)["knock_off"] is None

@@ -14,7 +14,11 @@ import numpy as np
 
 from harvest_bt.types import Detection, RGBDFrame
 
+from harvest_bt.method.transforms import matrix_to_rotvec
+
+from ..demonstrator import approach_frame, grasp_orientation
 from .groundtruth import ground_truth
+from .layouts import harvest_point
 from .render import RenderOutput, SimRenderer
 from .world import SimWorld
 
@@ -153,6 +157,10 @@ class SimReferee:
     target left its magnet without being between the fingers), dropped (the fingers held the target
     but it did not reach the bin: it slipped out on the way), closed early/empty (the gripper shut
     on nothing), else the tree's reason (target lost, IK failure, budget exceeded…).
+
+    A knocked-off target also gets ``knock_off``: where the hand was at the last control period the
+    fruit still hung (:meth:`hand_at_target`), and when, so a failure says whether the hand came
+    in off the line, turned, or closed too early.
     """
 
     def __init__(self, world: SimWorld, gripper: SimGripper, approach_distance: float = 0.02) -> None:
@@ -164,6 +172,9 @@ class SimReferee:
         self.closed_empty = False
         self._attached: set[int] = set(world.fruits_attached())
         self._binned_before: set[int] = set()
+        self._t_begin = world.time
+        self._hand_before: dict | None = None
+        self.knock_off: dict | None = None
 
     def begin_attempt(self, source_id: int | None) -> None:
         self.target = source_id
@@ -171,6 +182,25 @@ class SimReferee:
         self.knocked, self.grasped, self.closed_empty = set(), set(), False
         self._attached = set(self.world.fruits_attached())
         self._binned_before = set(self.world.fruits_in_bin())
+        self._t_begin = self.world.time
+        self._hand_before, self.knock_off = None, None
+
+    def hand_at_target(self) -> dict:
+        """The hand against the target's true harvest point P, in the approach frame at P:
+        ``tcp_offset_m`` = (along the approach axis, sideways z × axis, up) of the TCP − P (a centred
+        grasp: about (grasp depth, 0, 0)); ``orientation_error_deg``, the angle from the grasp
+        orientation (tool z on the axis, fingers opening horizontally); ``tool_axis_deg``, the tool
+        z axis's angle to the approach axis alone; ``gripper_opening`` (1 open, 0 closed)."""
+        w, i = self.world, self.target
+        P = harvest_point(w.fruit_centre(i), w.fruit_radius(i), w.fruit_stem_anchor(i))
+        F = approach_frame(P)
+        T = w.tcp_pose()
+        R = T[:3, :3]
+        tilt = float(np.degrees(np.arccos(np.clip(R[:, 2] @ F[0], -1.0, 1.0))))
+        turn = float(np.degrees(np.linalg.norm(matrix_to_rotvec(grasp_orientation(F[0]).T @ R))))
+        return {"tcp_offset_m": (F @ (T[:3, 3] - P)).round(4).tolist(), "orientation_error_deg": round(turn, 2),
+                "tool_axis_deg": round(tilt, 2), "gripper_opening": round(w.gripper_opening(), 3),
+                "t_s": round(float(w.time - self._t_begin), 4)}
 
     def observe(self) -> None:
         """After every control period: closest approach, detachments and their cause, empty closes."""
@@ -182,7 +212,10 @@ class SimReferee:
         for fruit_id in self._attached - attached:
             if fruit_id != held:
                 self.knocked.add(fruit_id)
+                if fruit_id == self.target:
+                    self.knock_off = self._hand_before
         self._attached = attached
+        self._hand_before = self.hand_at_target() if self.target in attached else None
         if w.gripper_target() < 0.5 and w.gripper_opening() < 0.05 and held is None:
             self.closed_empty = True
         if self.target is not None:
@@ -197,7 +230,8 @@ class SimReferee:
         success = self.target in binned
         approach = bool(self.min_distance <= self.approach_distance)
         verdict = {"success": bool(success), "approach": approach, "reason": None,
-                   "knocked_off": sorted(self.knocked), "min_distance_m": round(float(self.min_distance), 4)}
+                   "knocked_off": sorted(self.knocked), "min_distance_m": round(float(self.min_distance), 4),
+                   "knock_off": self.knock_off}
         if success:
             return verdict
         others = (binned | self.grasped) - {self.target}

@@ -498,7 +498,7 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     from harvest_bt.run import run_tree
     from harvest_bt.tree.loader import TreeLibrary, default_tree_paths
 
-    from .query_log import ComparedPolicy, lateral_gain
+    from .query_log import ComparedPolicy, lateral_gain, turn_taken
 
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
@@ -544,6 +544,7 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
                                                   "error": m.error} for n, m in results.items()})
         if queries:
             state["lateral_gain"] = {n: lateral_gain(r) for n, r in query_records.items() if r}
+            state["turn_taken"] = {n: turn_taken(r) for n, r in query_records.items() if r}
         report.files["eval_json"] = out_dir / "eval.json"
         _write_text_atomic(report.files["eval_json"], json.dumps(state, indent=1, ensure_ascii=False))
 

@@ -12,6 +12,10 @@ against the sideways offset it starts from, over the queries made close in front
 brings the hand back onto the approach line within a chunk, 0 ignores the offset (the shipped
 hp-act: 0.14, the demonstrator 0.93, when the fruit it knocked off had been approached 1–2 cm off
 the line).
+
+:func:`turn_taken` does the same for the hand's orientation: the share of the turn left to the
+grasp orientation that a chunk takes (the shipped hp-act takes none of it: it keeps the hand at
+the home orientation whatever the fruit's bearing, where the demonstrator turns it fully).
 """
 
 from __future__ import annotations
@@ -20,18 +24,11 @@ from typing import Any
 
 import numpy as np
 
-from harvest_bt.drivers.demonstrator import approach_axis
+from harvest_bt.drivers.demonstrator import approach_frame, grasp_orientation
 from harvest_bt.method.transforms import rotvec_to_matrix
 
 #: queries whose hand is this far in front of P̂ along the approach axis (m) enter the lateral gain
 NEAR_FRUIT = (0.0, 0.08)
-
-
-def approach_frame(P: np.ndarray) -> np.ndarray:
-    """Rows: the approach axis at P, the sideways direction z × axis, and up (axis × side)."""
-    axis = approach_axis(np.asarray(P, dtype=float))
-    side = np.cross([0.0, 0.0, 1.0], axis)
-    return np.stack([axis, side, np.cross(axis, side)])
 
 
 def _executed(chunk: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, int | None]:
@@ -44,19 +41,31 @@ def _executed(chunk: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, int | 
     return head[:, :3].sum(axis=0), R, int(closing[0]) if closing.size else None
 
 
-def query_record(e_t: np.ndarray, chunk: np.ndarray, reference: np.ndarray, executed: int) -> dict[str, Any]:
+def _angle_deg(R: np.ndarray, R_other: np.ndarray) -> float:
+    cos = np.clip((np.trace(R @ R_other.T) - 1.0) / 2.0, -1.0, 1.0)
+    return round(float(np.degrees(np.arccos(cos))), 2)
+
+
+def query_record(e_t: np.ndarray, x_t: np.ndarray, chunk: np.ndarray, reference: np.ndarray,
+                 executed: int) -> dict[str, Any]:
     """One query: ``offset`` = P̂ − p (what is left to close), ``policy``/``reference`` = the motion of
     each chunk's first ``executed`` actions, all (along, side, up) in m; ``policy_close``/
     ``reference_close`` = the step each starts closing the gripper at (None: not within them);
-    ``rotation_deg`` = the angle between the two chunks' rotations over those actions."""
+    ``rotation_deg`` = the angle between the two chunks' rotations over those actions;
+    ``turn_left_deg`` = the hand's angle from the grasp orientation at P̂ (tool z on the approach
+    axis, fingers horizontal) at the query, ``policy_turn_left_deg``/``reference_turn_left_deg`` the
+    angle left after each chunk's actions (a chunk that turns the hand too little leaves it)."""
     e_t = np.asarray(e_t, dtype=float)
     F = approach_frame(e_t[3:6])
+    R_goal = grasp_orientation(F[0])
+    R_hand = rotvec_to_matrix(np.asarray(x_t, dtype=float)[3:6])
     moved, R, close = _executed(np.asarray(chunk, dtype=float), executed)
     ref_moved, ref_R, ref_close = _executed(np.asarray(reference, dtype=float), executed)
-    cos = np.clip((np.trace(R @ ref_R.T) - 1.0) / 2.0, -1.0, 1.0)
     return {"offset": [round(float(v), 5) for v in F @ e_t[:3]], "policy": [round(float(v), 5) for v in F @ moved],
             "reference": [round(float(v), 5) for v in F @ ref_moved], "policy_close": close,
-            "reference_close": ref_close, "rotation_deg": round(float(np.degrees(np.arccos(cos))), 2)}
+            "reference_close": ref_close, "rotation_deg": _angle_deg(R, ref_R),
+            "turn_left_deg": _angle_deg(R_hand, R_goal), "policy_turn_left_deg": _angle_deg(R @ R_hand, R_goal),
+            "reference_turn_left_deg": _angle_deg(ref_R @ R_hand, R_goal)}
 
 
 def lateral_gain(records: list[dict[str, Any]], near: tuple[float, float] = NEAR_FRUIT) -> dict[str, Any] | None:
@@ -72,6 +81,19 @@ def lateral_gain(records: list[dict[str, Any]], near: tuple[float, float] = NEAR
     slope = lambda key: float(np.polyfit(x, [r[key][1] for r in rows], 1)[0])  # noqa: E731
     return {"queries": len(rows), "policy": round(slope("policy"), 3), "reference": round(slope("reference"), 3),
             "near_m": list(near)}
+
+
+def turn_taken(records: list[dict[str, Any]], min_turn_deg: float = 5.0) -> dict[str, Any] | None:
+    """The mean share of the turn left to the grasp orientation that a chunk takes, policy and
+    reference, over the queries whose hand was at least ``min_turn_deg`` off it (1: the chunk turns
+    the hand onto the grasp orientation, 0: it does not turn it, < 0: away); None without such a
+    query or when the records have no turn fields."""
+    rows = [r for r in records if r.get("turn_left_deg") is not None and r["turn_left_deg"] >= min_turn_deg]
+    if not rows:
+        return None
+    share = lambda key: float(np.mean([1.0 - r[key] / r["turn_left_deg"] for r in rows]))  # noqa: E731
+    return {"queries": len(rows), "policy": round(share("policy_turn_left_deg"), 3),
+            "reference": round(share("reference_turn_left_deg"), 3), "min_turn_deg": min_turn_deg}
 
 
 class ComparedPolicy:
@@ -100,7 +122,7 @@ class ComparedPolicy:
         arr = np.asarray(chunk, dtype=float)
         if arr.ndim == 2 and arr.shape[1] == 7 and np.all(np.isfinite(arr)):
             reference = np.asarray(self.reference.predict(rgb, x_t, e_t), dtype=float)
-            self._pending.append(query_record(e_t, arr, reference, self.executed))
+            self._pending.append(query_record(e_t, x_t, arr, reference, self.executed))
         return chunk
 
     def take(self) -> list[dict[str, Any]]:
