@@ -399,8 +399,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="mask the chunk steps past an episode's end out of the loss (LeRobot's default) instead of "
                         "training them as the held last action")
     p.add_argument("--action-frame", choices=("step", "chunk"), default=None,
-                   help="learn each chunk entry relative to the step before (step, default: the per-step "
-                        "actions as recorded) or to the pose at the query (chunk); a resume keeps the run's")
+                   help="learn each chunk entry relative to the pose at the query (chunk, the default) or to "
+                        "the step before (step: the per-step actions as recorded); a resume or --init-from keeps "
+                        "the run's")
     p.add_argument("--augment", action="store_true",
                    help="LeRobot's image augmentation on the training images (colour, sharpness, ±5° ±5%% affine); "
                         "a resume keeps the run's")

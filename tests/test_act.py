@@ -206,9 +206,15 @@ def test_saved_processors_normalise_environment_state(trained, meta):
     out = pre(batch)
     expected = (E_T - mean) / (std + 1e-8)
     np.testing.assert_allclose(out[act.ENV_KEY][0].numpy(), expected, rtol=1e-4, atol=1e-5)
-    # the postprocessor unnormalises actions with the action stats
+    # the postprocessor unnormalises actions with the statistics of the targets the run learned: the
+    # default chunk frame's (every entry relative to the pose at the query), not the recorded actions'
+    from harvest_bt.learning.action_frames import read_action_frame
+
+    assert read_action_frame(trained.checkpoint) == "chunk"
+    view = act.open_dataset(REPO, meta.root, policy.config, action_frame="chunk")
     a = post(torch.zeros(1, 100, 7))
-    np.testing.assert_allclose(a[0, 0].numpy(), np.asarray(meta.stats["action"]["mean"]), atol=1e-6)
+    np.testing.assert_allclose(a[0, 0].numpy(), view.action_target_stats()["mean"], atol=1e-6)
+    assert not np.allclose(a[0, 0].numpy(), np.asarray(meta.stats["action"]["mean"]), atol=1e-3)
 
 
 def test_resume_continues_the_same_run(dataset, trained, tmp_path):
@@ -460,5 +466,5 @@ def test_fine_tuning_starts_from_a_checkpoints_weights_and_normalisation(dataset
     with pytest.raises(ValueError, match="init_from starts a new run"):
         act.train(other, REPO, out, steps=4, progress=False, resume=True, init_from=trained.checkpoint)
     with pytest.raises(ValueError, match="action frame"):
-        act.train(other, REPO, tmp_path / "chunky", steps=2, progress=False, init_from=trained.checkpoint,
-                  action_frame="chunk")
+        act.train(other, REPO, tmp_path / "stepwise", steps=2, progress=False, init_from=trained.checkpoint,
+                  action_frame="step")

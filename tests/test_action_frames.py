@@ -126,9 +126,13 @@ def test_a_chunk_frame_checkpoint_says_so_and_the_driver_returns_per_step_action
     act.train(dataset, REPO, out, steps=3, batch_size=4, save_every=3, progress=False, resume=True,
               action_frame="step")
     assert read_action_frame(out / "checkpoints/last/pretrained_model") == "chunk"
-    # the default is the per-step frame, and its checkpoints say so
+    # the default is the chunk frame; a per-step run's checkpoints say "step"
     plain = act.train(dataset, REPO, tmp_path / "plain", steps=1, batch_size=4, save_every=1, progress=False, **TINY)
-    assert read_action_frame(plain.checkpoint) == "step" and LeRobotPolicy.from_checkpoint(plain.checkpoint).action_frame == "step"
+    assert read_action_frame(plain.checkpoint) == "chunk"
+    stepwise = act.train(dataset, REPO, tmp_path / "stepwise", steps=1, batch_size=4, save_every=1, progress=False,
+                         action_frame="step", **TINY)
+    assert read_action_frame(stepwise.checkpoint) == "step"
+    assert LeRobotPolicy.from_checkpoint(stepwise.checkpoint).action_frame == "step"
 
 
 def test_checkpoints_without_the_file_are_per_step_and_a_bad_file_is_one_line(tmp_path):

@@ -739,8 +739,8 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     last action held — LeRobot copies that action there and masks it out of the loss
     (``action_is_pad``); here the mask is cleared (see :data:`HOLD_AFTER_END_WHY`). It is saved in
     ``OUT/harvest_bt_train.json``, and a resume keeps the run's setting.
-    ``action_frame`` (:mod:`.action_frames`): "step" (default, None) learns the recorded per-step
-    displacements, "chunk" every chunk entry relative to the commanded pose at the query; saved in
+    ``action_frame`` (:mod:`.action_frames`): "chunk" (default, None) learns every chunk entry
+    relative to the commanded pose at the query, "step" the recorded per-step displacements; saved in
     ``harvest_bt_train.json`` (a resume keeps it) and with every checkpoint
     (:data:`~.action_frames.POLICY_META_FILE`), where the policy driver reads it.
     ``augment`` turns on LeRobot's image augmentation (:func:`image_augmentation`) for the training

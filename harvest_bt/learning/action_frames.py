@@ -4,11 +4,10 @@ The tree executes a chunk of H per-step displacements (DESIGN §3: a_τ = [Δp, 
 previous commanded pose, R' = Exp(Δr)·R), and demonstrations record them so. A policy can learn that
 chunk in either of two frames (``action_frame`` of a training run, saved with its checkpoint):
 
-- ``"step"`` (the default): the chunk as recorded, each displacement relative to the commanded pose
-  before it.
+- ``"step"``: the chunk as recorded, each displacement relative to the commanded pose before it.
   The pose reached after τ steps is the sum of τ predictions, so their errors add up over the k = 50
   executed steps: a bias of 0.2 mm per step is 1 cm at the fruit, which is what knocks it off.
-- ``"chunk"``: every entry relative to the commanded pose at the query, c_τ = pose after
+- ``"chunk"`` (the default): every entry relative to the commanded pose at the query, c_τ = pose after
   executing a_t … a_{t+τ} relative to the pose before a_t (Δp the summed displacement, Δr the rotation
   vector of Exp(Δr_{t+τ})···Exp(Δr_t), g as recorded). The loss then weighs the error of each pose the
   arm will be sent to, and the last ones can copy the gripper-to-harvest-point vector of e_t directly
@@ -17,10 +16,16 @@ chunk in either of two frames (``action_frame`` of a training run, saved with it
   executor and the Policy interface see the same H×7 chunk as ever, and executing it reaches
   pose_t ⊕ c_τ exactly at step τ.
 
-Measured (hp-act, the same 100 demonstrations, 100 held-out cases on preset variants 1, 3, 4, 5):
-the chunk frame learns faster (2,000 steps: 62 % success against 18 % on 50 of the cases) but is
-no better later (5,000 steps at 1e-4: 56 % both; 6,000 steps with 1e-5 from 4,500: 65 %, where the
-per-step run reached 75 % at 10,000 steps with 1e-5 from 7,000), so "step" stays the default.
+Why "chunk" is the default (measured, hp-act): the demonstrator turns the hand onto the grasp
+orientation in the first 10–25 actions of an attempt and then holds it, so in the per-step frame a
+turn is a nonzero rotation in under 1 % of the (frame, chunk entry) targets, and under ACT's L1 loss
+(the conditional median) every per-step checkpoint trained here learned no turn at all: from the
+home pose the hand stayed at the home orientation whatever the fruit's bearing (`eval --queries`:
+turn taken 0.00), up to 23° off at the close, which is what knocked most of their fruit off. In the
+chunk frame every entry after the turn carries it, and the same data gave a policy that turns (turn
+taken 0.71 after 2,000 steps, 0.88 after 3,000) and succeeds in 96 % of the held-out cases where
+the per-step policies reached 86–91 %. On the first 100 demonstrations, before the demonstrator
+turned the hand slowly enough to imitate, the two frames had come out level.
 
 Past an episode's end the chunk is held: the arm stays at the episode's last commanded pose with the
 last gripper target (what the demonstration did once the fruit was held).
@@ -35,7 +40,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 ACTION_FRAMES = ("step", "chunk")
-DEFAULT_ACTION_FRAME = "step"
+DEFAULT_ACTION_FRAME = "chunk"
 #: Saved next to a checkpoint's config.json: what harvest-bt needs to run it that LeRobot's config has no
 #: field for ({"action_frame": ...}). A checkpoint without it predicts per-step actions ("step").
 POLICY_META_FILE = "harvest_bt_policy.json"
