@@ -340,10 +340,11 @@ def test_export_policy_command(trained, tmp_path, capsys):
 def test_hp_act_learns_the_action_from_the_harvest_point(tmp_path):
     """With uninformative (grey) images the chunk must come from e_t (and x_t): after 150 steps the
     predicted first action follows the demonstrated one over the demonstration frames (R² ≈ 0.97
-    measured; asserted > 0.8)."""
+    measured; asserted > 0.8). The per-step frame, whose first entry is that action itself (in the
+    chunk frame it is one small entry among the chunk's large cumulative ones: R² −150 at 150 steps)."""
     root = make_dataset(tmp_path / "ds", episodes=8, frames=24, noise=False)
     report = act.train(root, REPO, tmp_path / "run", steps=150, batch_size=8, save_every=0,
-                       log_every=50, progress=False, **TINY)
+                       log_every=50, progress=False, action_frame="step", **TINY)
     policy = LeRobotPolicy.from_checkpoint(report.checkpoint)
     from lerobot.datasets import LeRobotDataset
 
