@@ -12,9 +12,8 @@ import logging
 
 import numpy as np
 
-from harvest_bt.types import Detection, RGBDFrame
-
 from harvest_bt.method.transforms import matrix_to_rotvec
+from harvest_bt.types import Detection, RGBDFrame
 
 from ..demonstrator import approach_frame, grasp_orientation
 from .groundtruth import ground_truth

@@ -9,13 +9,13 @@ attempt are written with that attempt's ids (``queries.jsonl`` of the evaluation
 
 :func:`lateral_gain` sums them up as the least-squares slope of the sideways motion of a chunk
 against the sideways offset it starts from, over the queries made close in front of the fruit: 1
-brings the hand back onto the approach line within a chunk, 0 ignores the offset (the shipped
-hp-act: 0.14, the demonstrator 0.93, when the fruit it knocked off had been approached 1–2 cm off
-the line).
+brings the hand back onto the approach line within a chunk, 0 ignores the offset (a per-step
+hp-act shipped before: 0.14, the demonstrator 0.93, when the fruit it knocked off had been
+approached 1–2 cm off the line; the run of the chunk-frame checkpoint shipped now: 0.73–0.78 at 2,000–3,000 steps).
 
 :func:`turn_taken` does the same for the hand's orientation: the share of the turn left to the
-grasp orientation that a chunk takes (the shipped hp-act takes none of it: it keeps the hand at
-the home orientation whatever the fruit's bearing, where the demonstrator turns it fully).
+grasp orientation that a chunk takes (the per-step checkpoints took none of it, keeping the hand at
+the home orientation whatever the fruit's bearing; the chunk-frame run 0.88 at 3,000 steps).
 """
 
 from __future__ import annotations
