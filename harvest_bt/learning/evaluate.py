@@ -289,7 +289,8 @@ def table1_rows(methods: dict[str, MethodResult], cases: int) -> list[dict[str, 
                      "status": "failed" if m.failed else ("complete" if s["attempts"] >= cases else "incomplete"),
                      "error": m.error, "attempts": s["attempts"], "cases": cases, "successes": s["successes"],
                      "success_rate": s["success_rate"], "success_ci95": s["success_ci95"],
-                     "approach_rate": s["approach_rate"], "mean_cycle_time_s": s["mean_cycle_time_s"], "failure_reasons": s["failure_reasons"],
+                     "approach_rate": s["approach_rate"], "mean_cycle_time_s": s["mean_cycle_time_s"],
+                     "failure_reasons": s["failure_reasons"],
                      "episodes": len(m.episodes), "wall_s": round(m.wall_s, 2)})
     return rows
 
@@ -339,8 +340,8 @@ def table2_markdown(methods: dict[str, MethodResult]) -> str:
 
 def _csv(rows: list[dict[str, Any]], columns: list[str]) -> str:
     """Rows as CSV; ``success_ci95`` becomes two numeric columns, ``success_ci95_low`` and ``_high``."""
-    rows = [dict(r, success_ci95_low=(r.get("success_ci95") or [None, None])[0],
-                 success_ci95_high=(r.get("success_ci95") or [None, None])[1]) for r in rows]
+    rows = [dict(r, **dict(zip(("success_ci95_low", "success_ci95_high"), r.get("success_ci95") or (None, None))))
+            for r in rows]
     columns = [c for col in columns for c in
                (("success_ci95_low", "success_ci95_high") if col == "success_ci95" else (col,))]
     buf = io.StringIO()
@@ -435,7 +436,8 @@ def write_tables(methods: dict[str, MethodResult], out_dir: Path, cases: int, ex
              if extra.get("layouts") else "")
     _write_text_atomic(files["table1_md"], "# Table I: harvesting performance\n\n" + where
                        + table1_markdown(methods, cases))
-    _write_text_atomic(files["table1_csv"], _csv(rows1, ["method", "status", "success_rate", "success_ci95", "approach_rate",
+    _write_text_atomic(files["table1_csv"], _csv(rows1, ["method", "status", "success_rate", "success_ci95",
+                                                         "approach_rate",
                                                          "mean_cycle_time_s", "attempts", "successes", "cases",
                                                          "failure_reasons", "error", "spec", "policy"]))
     _write_text_atomic(files["table1_json"], json.dumps({"cases": cases, **extra, "methods": rows1},
