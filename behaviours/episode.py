@@ -91,7 +91,7 @@ class RecordAttempt(HarvestBehaviour):
             "t_start": round(float(self.read(bbk.T_START, 0.0)), 4),  # on the run clock, as frame stamps
             "t_end": round(float(self.drivers.clock.now()), 4),
         }
-        referee = getattr(self.drivers, "referee", None)
+        referee = self.drivers.referee
         if referee is not None:
             verdict = referee.judge(self.params["outcome"], reason)
             record.update({k: v for k, v in verdict.items() if k != "reason"}, failure_reason=verdict["reason"])

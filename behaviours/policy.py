@@ -10,7 +10,7 @@ from harvest_bt.method.state import ee_state, harvest_point_state
 from harvest_bt.tree.registry import register_leaf
 from harvest_bt.tree.spec import HarvestBehaviour, ParamInfo
 
-from .common import TARGET_KEYS, Status, fail, read_target
+from .common import Status, fail
 
 
 @register_leaf()
@@ -22,12 +22,12 @@ class QueryPolicy(HarvestBehaviour):
         "min_actions": ParamInfo(int, required=False, default_value=1, minimum=1,
                                  description="fewest actions an acceptable chunk may hold (set to k)"),
     }
-    READS = bbk.ports(bbk.FRAME, bbk.DETECTIONS, *TARGET_KEYS)
+    READS = bbk.ports(bbk.FRAME, bbk.DETECTIONS, *bbk.TARGET_KEYS)
     WRITES = bbk.ports(bbk.E_T, bbk.X_T, bbk.CHUNK, bbk.FAILURE_REASON)
     DRIVERS = ("policy", "motion", "gripper")
 
     def update(self) -> Status:
-        est = read_target(self)
+        est = bbk.read_target(self)
         frame = self.read(bbk.FRAME)
         if est is None or frame is None:
             return fail(self, "no target or frame to condition the policy on")

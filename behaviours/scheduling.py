@@ -12,7 +12,7 @@ from harvest_bt.tree.registry import register_leaf
 from harvest_bt.tree.spec import HarvestBehaviour, ParamInfo
 from harvest_bt.types import Candidate
 
-from .common import TARGET_KEYS, Status, write_target
+from .common import Status
 from .params import STANDOFF, WORKSPACE_DIAMETER
 
 RANKING_PARAMS = {
@@ -21,7 +21,7 @@ RANKING_PARAMS = {
     "standoff": STANDOFF,
     "workspace_diameter": WORKSPACE_DIAMETER,
 }
-START_KEYS = TARGET_KEYS + (bbk.PHI, bbk.P_SELECTED, bbk.T_START, bbk.ATTEMPT_INDEX, bbk.FAILURE_REASON,
+START_KEYS = bbk.TARGET_KEYS + (bbk.PHI, bbk.P_SELECTED, bbk.T_START, bbk.ATTEMPT_INDEX, bbk.FAILURE_REASON,
                             bbk.END_REASON)
 
 
@@ -30,14 +30,14 @@ class _StartsAttempts(HarvestBehaviour):
 
     def start_attempt(self, candidate: Candidate) -> None:
         """Algorithm 1 line 6: P̂ ← P_i*, M̂ ← M_i*, n_lost ← 0; stamp the attempt start."""
-        write_target(self, start_target(candidate))
+        bbk.write_target(self, start_target(candidate))
         self.write(bbk.PHI, float(candidate.phi))
         self.write(bbk.P_SELECTED, np.asarray(candidate.P_B, float).copy())
         frame = self.read(bbk.FRAME)
         self.write(bbk.T_START, float(frame.stamp) if frame is not None else float(self.drivers.clock.now()))
         self.write(bbk.ATTEMPT_INDEX, int(self.read(bbk.ATTEMPT_INDEX, 0)) + 1)
         self.write(bbk.FAILURE_REASON, None)
-        referee = getattr(self.drivers, "referee", None)
+        referee = self.drivers.referee
         if referee is not None:
             referee.begin_attempt(candidate.source_id)
         self.feedback_message = (f"target {candidate.source_id if candidate.source_id is not None else '?'}"

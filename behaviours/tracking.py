@@ -11,7 +11,7 @@ from harvest_bt.tree.registry import register_leaf
 from harvest_bt.tree.spec import HarvestBehaviour, ParamInfo
 from harvest_bt.types import TargetEstimate
 
-from .common import TARGET_KEYS, Status, fail, read_target, write_target
+from .common import Status, fail
 from .params import TAU_P
 
 
@@ -35,17 +35,17 @@ class TrackTarget(HarvestBehaviour):
         "compensate_motion": ParamInfo(bool, required=False, default_value=True,
                                        description="carry M̂ into the current view with the camera motion before eq. (10)"),
     }
-    READS = bbk.ports(bbk.CANDIDATES, bbk.FRAME, *TARGET_KEYS)
-    WRITES = bbk.ports(*TARGET_KEYS, bbk.FAILURE_REASON)
+    READS = bbk.ports(bbk.CANDIDATES, bbk.FRAME, *bbk.TARGET_KEYS)
+    WRITES = bbk.ports(*bbk.TARGET_KEYS, bbk.FAILURE_REASON)
 
     def update(self) -> Status:
-        est = read_target(self)
+        est = bbk.read_target(self)
         if est is None:
             return fail(self, "no target selected")
         params = dict(self.params)
         reference = self._reference_mask(est) if params.pop("compensate_motion") else None
         new, matched, abort = track_step(est, self.read(bbk.CANDIDATES, []), reference_mask=reference, **params)
-        write_target(self, new)
+        bbk.write_target(self, new)
         if abort:
             return fail(self, f"target lost: {new.n_lost} misses > T_max = {self.params['T_max']}")
         self.feedback_message = "matched" if matched is not None else f"held ({new.n_lost} misses, ĉ={new.confidence:.2f})"
@@ -69,11 +69,11 @@ class Reacquire(HarvestBehaviour):
         "tau_p": ParamInfo(float, required=False, default_value=0.05, minimum=0.0,
                            description="distance within which a candidate is the held target (m)"),
     }
-    READS = bbk.ports(bbk.CANDIDATES, *TARGET_KEYS)
-    WRITES = bbk.ports(*TARGET_KEYS, bbk.FAILURE_REASON)
+    READS = bbk.ports(bbk.CANDIDATES, *bbk.TARGET_KEYS)
+    WRITES = bbk.ports(*bbk.TARGET_KEYS, bbk.FAILURE_REASON)
 
     def update(self) -> Status:
-        est = read_target(self)
+        est = bbk.read_target(self)
         if est is None:
             return fail(self, "no target selected")
         candidates = self.read(bbk.CANDIDATES, [])
@@ -81,6 +81,6 @@ class Reacquire(HarvestBehaviour):
         if not distances or min(distances) >= self.params["tau_p"]:
             return fail(self, f"target not reacquired within {self.params['tau_p']} m")
         best = candidates[int(np.argmin(distances))]
-        write_target(self, update_on_match(est, best, alpha=self.params["alpha"]))
+        bbk.write_target(self, update_on_match(est, best, alpha=self.params["alpha"]))
         self.feedback_message = f"reacquired at {min(distances) * 100:.1f} cm"
         return Status.SUCCESS

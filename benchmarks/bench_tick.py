@@ -2,9 +2,11 @@
 tree of the same shape and node count (issue goal: at most 1.5x).
 
 Both trees get the same scripted leaves, so only the framework differs: in ours, leaves keep their
-classes (blackboard clients for their declared keys), nodes carry the loader's metadata and the
-exception guards of the runner; the bare tree is plain py_trees composites, decorators and
-behaviours. The script loops Algorithm 1's inner cycle (Detect, BuildCandidates, TrackTarget,
+classes (blackboard clients for their declared keys) and nodes carry the loader's metadata; the
+bare tree is plain py_trees composites, decorators and behaviours. Both are ticked with
+``tick_once``, as the runner ticks (faults are attributed from the traceback afterwards, at no cost
+per tick; ``--behaviour-tree`` times ours through ``py_trees.trees.BehaviourTree.tick`` instead, which
+the runner does not use for its cost). The script loops Algorithm 1's inner cycle (Detect, BuildCandidates, TrackTarget,
 QueryPolicy succeed; ExecuteChunk runs k ticks; GraspCompleted fails), the steady state of a run.
 It also times one whole episode of the harvest tree on the mock profile, real leaves included.
 
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import os
 import statistics
+import sys
 import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -22,7 +25,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import py_trees  # noqa: E402
 
 from harvest_bt.run import fresh_blackboard, run_tree  # noqa: E402
-from harvest_bt.runtime import guard_exceptions  # noqa: E402
 from harvest_bt.tree.controls import Timeout  # noqa: E402
 from harvest_bt.tree.loader import TreeLibrary  # noqa: E402
 
@@ -78,16 +80,15 @@ def framework_tree(library: TreeLibrary) -> py_trees.behaviour.Behaviour:
             node.update = scripted_update(node.hbt.type_name).__get__(node)
             node.initialise = BareLeaf.initialise.__get__(node)
             node.terminate = BareLeaf.terminate.__get__(node)
-    guard_exceptions(root, "harvest")
     return root
 
 
-def time_ticks(root: py_trees.behaviour.Behaviour, ticks: int) -> float:
+def time_ticks(tick, ticks: int) -> float:
     for _ in range(200):
-        root.tick_once()
+        tick()
     t0 = time.perf_counter()
     for _ in range(ticks):
-        root.tick_once()
+        tick()
     return (time.perf_counter() - t0) / ticks
 
 
@@ -98,10 +99,13 @@ def main() -> None:
     bare_root = bare_copy(ours_root)
     n_nodes = sum(1 for _ in ours_root.iterate())
     assert n_nodes == sum(1 for _ in bare_root.iterate())
+    ours_tick = ours_root.tick_once
+    if "--behaviour-tree" in sys.argv:
+        ours_tick = py_trees.trees.BehaviourTree(ours_root).tick
     ours, bare = [], []
     for _ in range(7):
-        ours.append(time_ticks(ours_root, 5000))
-        bare.append(time_ticks(bare_root, 5000))
+        ours.append(time_ticks(ours_tick, 5000))
+        bare.append(time_ticks(bare_root.tick_once, 5000))
     o, b = statistics.median(ours), statistics.median(bare)
     print(f"harvest tree, {n_nodes} nodes, steady-state cycle (k={K}): "
           f"harvest-bt {o * 1e6:.1f} us/tick, bare py_trees {b * 1e6:.1f} us/tick, ratio {o / b:.2f}x")

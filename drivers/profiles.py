@@ -20,7 +20,7 @@ from typing import Any
 
 import yaml
 
-from harvest_bt.runtime import Drivers
+from harvest_bt.interfaces import Drivers
 
 KEYS = {"description", "backend", "params", "config"}
 

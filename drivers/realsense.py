@@ -1,6 +1,6 @@
 """Intel RealSense (D405) camera backend: live device or a recorded file, through pyrealsense2.
 
-Implements the :class:`~harvest_bt.drivers.interfaces.Camera` protocol with DESIGN §3 units: RGB
+Implements the :class:`~harvest_bt.interfaces.Camera` protocol with DESIGN §3 units: RGB
 uint8 H×W×3, depth float32 metres (0 = no depth) aligned to the colour image, K the colour stream's
 intrinsics (OpenCV camera frame), stamps in seconds. The D405 pitfalls of DESIGN §10 are handled
 here once: the depth unit is read from the device (``get_depth_scale()``, 0.0001 m on a D405, never
@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from harvest_bt.drivers.interfaces import Clock
+from harvest_bt.interfaces import Clock
 from harvest_bt.types import RGBDFrame
 
 log = logging.getLogger(__name__)

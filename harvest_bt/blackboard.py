@@ -7,12 +7,12 @@ touched what.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from py_trees.ports import PortInformation
 
-from harvest_bt.types import RGBDFrame
+from harvest_bt.types import RGBDFrame, TargetEstimate
 
 FRAME = "/perception/frame"
 DETECTIONS = "/perception/detections"
@@ -69,3 +69,42 @@ def ports(*keys: str) -> dict[str, PortInformation]:
     return {key: SCHEMA[key] for key in keys}
 
 
+
+
+#: The keys a :class:`~harvest_bt.types.TargetEstimate` is published under, one per field, so the
+#: dumps show each (:func:`write_target`, :func:`read_target`).
+TARGET_KEYS = (P_HAT, MASK, MASK_POSE, VALID, CONFIDENCE, N_LOST, SOURCE_ID)
+
+
+class Reader(Protocol):
+    """Reads absolute blackboard keys (a leaf, or any reader with the same ``read``)."""
+
+    def read(self, key: str, default: Any = None) -> Any: ...
+
+
+class Writer(Protocol):
+    """Writes absolute blackboard keys (a leaf)."""
+
+    def write(self, key: str, value: Any) -> None: ...
+
+
+def read_target(reader: Reader) -> TargetEstimate | None:
+    """The held target from its :data:`TARGET_KEYS`, or None when no attempt has selected one."""
+    P_hat = reader.read(P_HAT)
+    if P_hat is None:
+        return None
+    return TargetEstimate(P_hat=np.asarray(P_hat, float), mask=reader.read(MASK),
+                          valid=bool(reader.read(VALID, False)), confidence=float(reader.read(CONFIDENCE, 0.0)),
+                          n_lost=int(reader.read(N_LOST, 0)), source_id=reader.read(SOURCE_ID),
+                          mask_T_BC=reader.read(MASK_POSE))
+
+
+def write_target(writer: Writer, est: TargetEstimate) -> None:
+    """Publish a target estimate under :data:`TARGET_KEYS`."""
+    writer.write(P_HAT, np.asarray(est.P_hat, float))
+    writer.write(MASK, est.mask)
+    writer.write(MASK_POSE, est.mask_T_BC)
+    writer.write(VALID, bool(est.valid))
+    writer.write(CONFIDENCE, float(est.confidence))
+    writer.write(N_LOST, int(est.n_lost))
+    writer.write(SOURCE_ID, est.source_id)

@@ -39,7 +39,8 @@ def _parse_sets(items: list[str]) -> dict[str, Any]:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    from harvest_bt.tree.registry import NodeKind, default_registry
+    from harvest_bt.tree.plugins import default_registry
+    from harvest_bt.tree.registry import NodeKind
 
     library = _library(args.trees)
     print("Trees:")
@@ -282,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING if not getattr(args, "verbose", False) else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")
     from harvest_bt.tree.errors import TreeLoadError
-    from harvest_bt.tree.registry import PluginError
+    from harvest_bt.tree.plugins import PluginError
     from harvest_bt.viz.dot import GraphvizMissing
 
     try:

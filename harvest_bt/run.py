@@ -21,8 +21,8 @@ import py_trees
 
 from harvest_bt import blackboard as bbk
 from harvest_bt.metrics import summarise
-from harvest_bt.behaviours.common import read_target
-from harvest_bt.runtime import Drivers, NodeExecutionError, RunResult, TreeRunner
+from harvest_bt.interfaces import Drivers
+from harvest_bt.runtime import NodeExecutionError, RunResult, TreeRunner
 from harvest_bt.trace import TraceRecorder
 from harvest_bt.tree.loader import TreeLibrary
 from harvest_bt.viz.dot import GraphvizMissing, render, to_dot
@@ -73,7 +73,7 @@ def run_tree(library: TreeLibrary, name: str, drivers: Drivers, out_dir: Path | 
     reader = py_trees.blackboard.Client(name="harvest-bt-run")
     for key in (bbk.ATTEMPTS, bbk.END_REASON):
         reader.register_key(key=key, access=py_trees.common.Access.READ)
-    trace = TraceRecorder(drivers) if out_dir is not None and hasattr(drivers.motion, "step_observers") else None
+    trace = TraceRecorder(drivers) if out_dir is not None and drivers.motion is not None else None
     if trace is not None:
         drivers.motion.step_observers.append(trace)
     overlays = _OverlayWriter(out_dir / "overlays") if out_dir is not None else None
@@ -111,7 +111,7 @@ def run_tree(library: TreeLibrary, name: str, drivers: Drivers, out_dir: Path | 
     elif result.stopped_by_limit:
         end_reason = f"tick limit of {max_ticks} reached"
     summary = summarise(done)
-    if drivers.referee is not None and hasattr(drivers.referee, "fruits_left"):
+    if drivers.referee is not None:
         summary["fruits_left"] = sorted(drivers.referee.fruits_left())
     report = RunReport(tree=name, result=result, attempts=done, summary=summary, end_reason=end_reason,
                        sim_time_s=float(drivers.clock.now()) - t0_sim, wall_time_s=wall)
@@ -141,7 +141,7 @@ class _OverlayWriter:
         self.directory.mkdir(parents=True, exist_ok=True)
         self.count += 1
         image = draw_overlay(frame, self.read(bbk.DETECTIONS, []), self.read(bbk.CANDIDATES, []),
-                             read_target(self), caption=f"query {self.count}, tick {tick}, t={frame.stamp:.2f} s")
+                             bbk.read_target(self), caption=f"query {self.count}, tick {tick}, t={frame.stamp:.2f} s")
         save_png(self.directory / f"query_{self.count:04d}.png", image)
 
 

@@ -1,62 +1,31 @@
-"""Running a built tree: driver injection, tick loop, and halting cleanly on a fault.
+"""Running a built tree: driver injection, the tick loop, and halting cleanly on a fault.
 
-An exception inside any node is re-raised as :class:`NodeExecutionError` naming the tree and the node
-path (as BehaviorTree.CPP's NodeExecutionError does); before it propagates, every running node gets
+Whoever watches a run (the tick recorder, a progress display) is a post-tick handler
+(``on_tick``), and nothing replaces a node's methods. The loop ticks the root itself
+(``tick_once``) rather than through :meth:`py_trees.trees.BehaviourTree.tick`, whose per-tick pass of
+its visitors over every node costs more than the rest of the framework: on the 41-node harvest tree
+52 µs per tick against 31 µs (bare py_trees: 29 µs; ``benchmarks/bench_tick.py``). An
+exception raised inside a node's ``setup``/``initialise``/``update``/``terminate`` becomes a
+:class:`NodeExecutionError` naming the tree, the node path and the phase (as BehaviorTree.CPP's
+NodeExecutionError does): the node is found from the exception's traceback — the innermost frame
+that is one of those methods of a tree node. Before the run returns, every running node gets
 ``terminate`` (``root.stop``) and every driver is told to stop, so the arm ends at rest.
 """
 
 from __future__ import annotations
 
-import functools
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields
-from typing import Any
+from dataclasses import dataclass
 
 import py_trees
 
+from harvest_bt.interfaces import Drivers
+
 log = logging.getLogger("harvest_bt")
 
-
-@dataclass
-class Drivers:
-    """The backends a profile selected; leaves reach them through ``setup(drivers=...)``."""
-
-    clock: Any
-    camera: Any = None
-    arm: Any = None
-    gripper: Any = None
-    detector: Any = None
-    policy: Any = None
-    motion: Any = None
-    referee: Any = None
-    extras: dict[str, Any] = field(default_factory=dict)
-
-    STOP_ORDER = ("motion", "arm", "gripper", "camera")
-
-    def stop_all(self) -> list[str]:
-        """Stop motion first, then the arm, gripper and camera; returns the problems met (logged)."""
-        problems = []
-        for name in self.STOP_ORDER:
-            driver = getattr(self, name)
-            stop = getattr(driver, "stop", None)
-            if stop is None:
-                continue
-            try:
-                stop()
-            except Exception as exc:  # a failing stop must not prevent the others
-                problems.append(f"{name}.stop() failed: {exc}")
-                log.error("%s.stop() failed: %s", name, exc)
-        return problems
-
-    def describe(self) -> dict[str, str]:
-        """Backend class per driver slot, for run summaries."""
-        out = {}
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name != "extras" and value is not None:
-                out[f.name] = type(value).__name__
-        return out
+#: The node methods a fault is attributed to.
+PHASES = ("setup", "initialise", "update", "terminate")
 
 
 class NodeExecutionError(RuntimeError):
@@ -67,33 +36,37 @@ class NodeExecutionError(RuntimeError):
         super().__init__(f"tree '{tree}': node '{path}' raised in {phase}: {type(error).__name__}: {error}")
 
 
-def _node_path(node: py_trees.behaviour.Behaviour) -> str:
+def node_path(node: py_trees.behaviour.Behaviour) -> str:
+    """The node's path in its tree (``hbt.path`` from the loader), else its name."""
     meta = getattr(node, "hbt", None)
     return meta.path if meta is not None else node.name
 
 
-def guard_exceptions(root: py_trees.behaviour.Behaviour, tree_name: str) -> None:
-    """Wrap every node's initialise/update/terminate so a raise names the tree and node path."""
-    for node in root.iterate():
-        for phase in ("initialise", "update", "terminate"):
-            method = getattr(node, phase)
-            if getattr(method, "_hbt_guarded", False):
-                continue
-            setattr(node, phase, _guarded(method, tree_name, node, phase))
+def raising_node(error: BaseException, nodes: set[int]) -> tuple[py_trees.behaviour.Behaviour, str] | None:
+    """The node of the tree (``nodes``: their ids) whose :data:`PHASES` method raised ``error``, and
+    the phase: the innermost such frame of the traceback; None when no node method is on it."""
+    found = None
+    tb = error.__traceback__
+    while tb is not None:
+        frame = tb.tb_frame
+        owner = frame.f_locals.get("self")
+        if frame.f_code.co_name in PHASES and id(owner) in nodes:
+            found = (owner, frame.f_code.co_name)
+        tb = tb.tb_next
+    return found
 
 
-def _guarded(method: Callable, tree_name: str, node: py_trees.behaviour.Behaviour, phase: str) -> Callable:
-    @functools.wraps(method)
-    def call(*args: Any, **kwargs: Any) -> Any:
-        try:
-            return method(*args, **kwargs)
-        except NodeExecutionError:
-            raise
-        except Exception as exc:
-            raise NodeExecutionError(tree_name, _node_path(node), phase, exc) from exc
-
-    call._hbt_guarded = True  # type: ignore[attr-defined]
-    return call
+def attribute(error: Exception, tree_name: str, root: py_trees.behaviour.Behaviour,
+              phase: str = "tick") -> NodeExecutionError:
+    """``error`` as a :class:`NodeExecutionError` at the node that raised it (the root when none is
+    on the traceback, with ``phase``)."""
+    if isinstance(error, NodeExecutionError):
+        return error
+    hit = raising_node(error, {id(n) for n in root.iterate()})
+    node, where = hit if hit is not None else (root, phase)
+    wrapped = NodeExecutionError(tree_name, node_path(node), where, error)
+    wrapped.__cause__ = error
+    return wrapped
 
 
 @dataclass
@@ -107,15 +80,15 @@ class RunResult:
 
 
 class TreeRunner:
-    """Ticks ``root`` until it stops RUNNING (or ``max_ticks``), recording each tick if asked.
+    """Ticks ``root`` until it stops RUNNING (or ``max_ticks``).
 
-    ``on_tick(tick_index, root)`` runs after every tick (the recorder, progress display).
+    ``on_tick(tick_index, root)`` runs after every completed tick (the post-tick handler: the
+    recorder, progress display).
     """
 
     def __init__(self, root: py_trees.behaviour.Behaviour, drivers: Drivers, tree_name: str,
                  on_tick: Callable[[int, py_trees.behaviour.Behaviour], None] | None = None) -> None:
         self.root, self.drivers, self.tree_name, self.on_tick = root, drivers, tree_name, on_tick
-        guard_exceptions(root, tree_name)
 
     def setup(self) -> None:
         """Inject the drivers into every node (py_trees ``setup(**kwargs)``)."""
@@ -123,7 +96,7 @@ class TreeRunner:
             try:
                 node.setup(drivers=self.drivers)
             except Exception as exc:
-                raise NodeExecutionError(self.tree_name, _node_path(node), "setup", exc) from exc
+                raise attribute(exc, self.tree_name, self.root, "setup") from exc
 
     def run(self, max_ticks: int = 100_000) -> RunResult:
         """Set up, tick to completion; on a node fault halt the tree and stop the drivers."""
@@ -145,7 +118,8 @@ class TreeRunner:
                     return RunResult(status, ticks)
             self.halt()
             return RunResult(status, ticks, stopped_by_limit=True)
-        except NodeExecutionError as err:
+        except Exception as exc:
+            err = attribute(exc, self.tree_name, self.root)
             log.error("%s", err)
             self.halt()
             return RunResult(py_trees.common.Status.FAILURE, ticks, error=err)
@@ -154,6 +128,6 @@ class TreeRunner:
         """Terminate every running node, then stop every driver (the safe state)."""
         try:
             self.root.stop(py_trees.common.Status.INVALID)
-        except NodeExecutionError as err:  # a terminate that raises must not skip the drivers
-            log.error("while halting: %s", err)
+        except Exception as exc:  # a terminate that raises must not skip the drivers
+            log.error("while halting: %s", attribute(exc, self.tree_name, self.root, "terminate"))
         self.drivers.stop_all()

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from harvest_bt.drivers.interfaces import DONE, RUNNING, MotionStatus
+from harvest_bt.interfaces import DONE, RUNNING, MotionStatus
 from harvest_bt.method.transforms import apply_action, matrix_to_pose, pose_to_matrix
 from harvest_bt.types import Detection, RGBDFrame
 

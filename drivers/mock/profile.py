@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 
 from harvest_bt.method.transforms import pose_to_matrix, matrix_to_rotvec
-from harvest_bt.runtime import Drivers
+from harvest_bt.interfaces import Drivers
 
 from .devices import (R_FORWARD, ManualClock, MockArm, MockCamera, MockDetector, MockGripper, MockMotion,
                       MockReferee, ServoPolicy)

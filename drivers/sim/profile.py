@@ -21,7 +21,7 @@ from harvest_bt.drivers.demonstrator import ScriptedDemonstrator
 from harvest_bt.motion.config import ArmLimits, load_arm_config
 from harvest_bt.motion.executor import CartesianExecutor
 from harvest_bt.motion.kinematics import ArmKinematics
-from harvest_bt.runtime import Drivers
+from harvest_bt.interfaces import Drivers
 
 from .devices import SimArm, SimCamera, SimClock, SimGripper, SimGroundTruthDetector, SimReferee
 from .layouts import GENERATOR_PARAMS, generate_layout, list_layouts, preset_variant

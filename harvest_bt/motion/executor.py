@@ -40,7 +40,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from harvest_bt.drivers.interfaces import DONE, RUNNING, Arm, Gripper, MotionStatus
+from harvest_bt.interfaces import DONE, RUNNING, Arm, Gripper, MotionStatus
 from harvest_bt.method.transforms import apply_action, matrix_to_rotvec, rotvec_to_matrix
 
 from .config import ArmLimits, load_arm_config

@@ -1,7 +1,7 @@
 """The built-in composites and decorators: py_trees' own, Nav2's Recovery/RoundRobin, and Subtree.
 
-:func:`register_builtins` fills a :class:`~harvest_bt.tree.registry.Registry`; importing this module
-registers them into the global ``REGISTRY``. Every spec carries its BehaviorTree.CPP v4 element name
+:func:`register_builtins` fills a :class:`~harvest_bt.tree.registry.Registry` (importing this module
+registers nothing). Every spec carries its BehaviorTree.CPP v4 element name
 for export (``NodeSpec.btcpp_tag``, or ``btcpp_tag_for(params)`` where it depends on ``memory``) and a
 ``validate`` hook for the rules a single :class:`ParamInfo` cannot express.
 
@@ -21,14 +21,8 @@ from py_trees.common import OneShotPolicy, ParallelPolicy, Status
 
 from .controls import RecoveryNode, RoundRobin, Timeout
 from .errors import did_you_mean
-from .registry import REGISTRY, NodeKind, NodeSpec, Registry
+from .registry import SUBTREE, SUBTREE_PARAMS, NodeKind, NodeSpec, Registry
 from .spec import ParamInfo
-
-SUBTREE = "Subtree"
-SUBTREE_PARAMS: dict[str, ParamInfo] = {
-    "tree": ParamInfo(str, description="name of the referenced tree"),
-    "params": ParamInfo(dict, required=False, description="parameter overrides for the referenced tree"),
-}
 
 _MEMORY = ParamInfo(bool, description="resume at the RUNNING child (true) or re-tick from the first child (false)")
 _OPERATORS: dict[str, Callable[[Any, Any], Any]] = {
@@ -200,6 +194,3 @@ def register_builtins(registry: Registry) -> None:
     """Register the built-in composites and decorators (and the Subtree entry) into ``registry``."""
     for spec in [*_composites(), *_decorators()]:
         registry.add(spec)
-
-
-register_builtins(REGISTRY)

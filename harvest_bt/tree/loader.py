@@ -45,10 +45,10 @@ from typing import Any
 import py_trees
 
 from . import located_yaml
-from .builtins import SUBTREE, SUBTREE_PARAMS
 from .errors import TreeError, TreeLoadError, did_you_mean
 from .located_yaml import LocatedDict, LocatedList, Mark, to_plain
-from .registry import NodeKind, NodeSpec, Registry, default_registry
+from .plugins import default_registry
+from .registry import SUBTREE, SUBTREE_PARAMS, NodeKind, NodeSpec, Registry
 from .spec import NodeMeta, ParamInfo
 from .values import check_value, describe, type_name
 
@@ -406,7 +406,8 @@ class _Planner:
                 self._error(settings.value_marks.get(key, header.mark) if key else header.mark, path, message)
         if len(self.errors) > before:
             return None
-        meta = NodeMeta(header.type_name, path, params, header.mark.file, header.mark.line, header.mark.col)
+        meta = NodeMeta(header.type_name, path, params, header.mark.file, header.mark.line, header.mark.col,
+                        spec=spec)
         return _Plan(self._name(header, scope), meta, spec, children)
 
     def _params(self, header: _Header, params_spec: dict[str, ParamInfo], path: str, scope: _Scope) -> dict[str, Any]:
@@ -539,7 +540,8 @@ class _Planner:
         root = self._root(target, path, inner)
         if root is None:
             return None
-        meta = NodeMeta(SUBTREE, path, params, header.mark.file, header.mark.line, header.mark.col, subtree=name)
+        meta = NodeMeta(SUBTREE, path, params, header.mark.file, header.mark.line, header.mark.col, subtree=name,
+                        spec=self.registry.get(SUBTREE))
         return _Plan(self._name(header, scope), meta, None, [root])
 
     def _check_overrides(self, overrides: dict[str, Any], target: _TreeDef,

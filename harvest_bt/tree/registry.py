@@ -1,12 +1,19 @@
 """The node registry: type name → how to build it and what it accepts.
 
-Built-in composites and decorators are registered by :mod:`harvest_bt.tree.builtins`; built-in leaves
-register themselves when :mod:`harvest_bt.behaviours` is imported (``@register_leaf``). A third-party
-package adds leaves through the ``harvest_bt.leaves`` entry-point group, without editing this project::
+A :class:`Registry` is filled by explicit calls only — importing a module registers nothing (as
+BehaviorTree.CPP's factory registers its built-ins in one place). :func:`harvest_bt.tree.plugins.default_registry`
+makes the registry runs use: the built-in composites and decorators
+(:func:`harvest_bt.tree.builtins.register_builtins`), then every installed ``harvest_bt.leaves`` entry
+point — this package's own leaves (``harvest_bt = "harvest_bt.behaviours:register"`` in pyproject.toml)
+as well as a third party's, added without editing this project::
 
     [project.entry-points."harvest_bt.leaves"]
-    my_leaves = "my_pkg.leaves"              # a module: importing it runs its @register_leaf calls
+    my_leaves = "my_pkg.leaves"              # a module: its @register_leaf classes
     Spray = "my_pkg.leaves:SprayLeaf"         # a class: registered under the entry-point name
+    more = "my_pkg.leaves:register"          # a function called with the registry
+
+``@register_leaf`` only marks a class with its registered name; :meth:`Registry.add_module` registers
+the marked classes of a module.
 """
 
 from __future__ import annotations
@@ -14,13 +21,20 @@ from __future__ import annotations
 import enum
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from importlib.metadata import entry_points
 from types import ModuleType
 from typing import Any
 
 from .spec import HarvestBehaviour, ParamInfo
 
-ENTRY_POINT_GROUP = "harvest_bt.leaves"
+#: The Subtree node: expanded by the loader (its child is the referenced tree's root), registered by
+#: the built-ins so listings and did-you-mean show it.
+SUBTREE = "Subtree"
+SUBTREE_PARAMS: dict[str, ParamInfo] = {
+    "tree": ParamInfo(str, description="name of the referenced tree"),
+    "params": ParamInfo(dict, required=False, description="parameter overrides for the referenced tree"),
+}
+#: The class attribute :func:`register_leaf` sets: the name a leaf class registers under.
+LEAF_NAME_ATTR = "HBT_LEAF_NAME"
 
 
 class NodeKind(enum.Enum):
@@ -93,6 +107,16 @@ class Registry:
         self.add(NodeSpec(name=name, kind=NodeKind.LEAF, build=build, params_spec=dict(cls.PARAMS),
                           doc=doc, leaf_class=cls, origin=origin))
 
+    def add_module(self, module: ModuleType, origin: str | None = None) -> list[str]:
+        """Register every ``@register_leaf`` class defined in ``module``; returns their names."""
+        added = []
+        for value in vars(module).values():
+            if isinstance(value, type) and value.__module__ == module.__name__ and LEAF_NAME_ATTR in vars(value):
+                name = vars(value)[LEAF_NAME_ATTR]
+                self.add_leaf(name, value, origin=origin or module.__name__)
+                added.append(name)
+        return added
+
     def get(self, name: str) -> NodeSpec | None:
         """The spec registered under ``name``, or None."""
         return self._specs.get(name)
@@ -106,50 +130,14 @@ class Registry:
         return [self._specs[n] for n in self.names()]
 
 
-REGISTRY = Registry()
-
-
 def register_leaf(name: str | None = None) -> Callable[[type], type]:
-    """Class decorator: register a leaf in the global registry under ``name`` (default: class name)."""
+    """Class decorator: mark a leaf class to register under ``name`` (default: its class name).
 
-    def wrap(cls: type) -> type:
-        REGISTRY.add_leaf(name or cls.__name__, cls, origin=cls.__module__)
+    Nothing is registered at import; :meth:`Registry.add_module` registers the marked classes of a
+    module (an entry point naming the module does that)."""
+
+    def mark(cls: type) -> type:
+        setattr(cls, LEAF_NAME_ATTR, name or cls.__name__)
         return cls
 
-    return wrap
-
-
-class PluginError(RuntimeError):
-    """A ``harvest_bt.leaves`` entry point that cannot be loaded; the message names it in one line."""
-
-
-def load_entry_points(registry: Registry) -> list[str]:
-    """Register the leaves of every installed ``harvest_bt.leaves`` entry point; returns their names."""
-    loaded = []
-    for ep in entry_points(group=ENTRY_POINT_GROUP):
-        try:
-            obj = ep.load()
-            if isinstance(obj, type):
-                registry.add_leaf(ep.name, obj, origin=ep.value)
-            elif not isinstance(obj, ModuleType):
-                raise TypeError("expected a module or a HarvestBehaviour class")
-        except Exception as exc:
-            raise PluginError(f"entry point '{ep.name} = {ep.value}' ({ENTRY_POINT_GROUP}): "
-                              f"{type(exc).__name__}: {exc}") from exc
-        loaded.append(ep.name)
-    return loaded
-
-
-_loaded = False
-
-
-def default_registry() -> Registry:
-    """The global registry with built-ins and every installed ``harvest_bt.leaves`` entry point loaded."""
-    global _loaded
-    if not _loaded:
-        _loaded = True
-        from . import builtins  # noqa: F401  (registers composites and decorators)
-        import harvest_bt.behaviours  # noqa: F401  (registers the built-in leaves)
-
-        load_entry_points(REGISTRY)
-    return REGISTRY
+    return mark

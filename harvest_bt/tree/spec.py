@@ -34,7 +34,9 @@ class NodeMeta:
     """What the loader knows about one built node; attached to every node as ``node.hbt``.
 
     ``path`` is the node path inside its tree (``harvest/Harvest/Attempt/Detect``), used in error
-    messages, dumps and exports. ``subtree`` is the referenced tree name for a subtree node.
+    messages, dumps and exports. ``subtree`` is the referenced tree name for a subtree node. ``spec``
+    is the :class:`~harvest_bt.tree.registry.NodeSpec` the node was built from (its kind, declared
+    parameters and BehaviorTree.CPP tag, for the views and the export).
     """
 
     type_name: str
@@ -44,6 +46,7 @@ class NodeMeta:
     line: int = 0
     col: int = 0
     subtree: str | None = None
+    spec: Any = field(default=None, repr=False, compare=False)
 
 
 class HarvestBehaviour(py_trees.behaviour.Behaviour):

@@ -23,7 +23,6 @@ from typing import Any
 import py_trees
 from py_trees.behaviour import Behaviour
 
-from harvest_bt.tree.registry import REGISTRY
 from harvest_bt.tree.spec import ParamInfo
 
 from .paths import declared_params, node_kind, node_params, node_subtree, node_type, param_text
@@ -81,12 +80,12 @@ def _builtin_ports(node: Behaviour) -> dict[str, Any]:
 def btcpp_tag(node: Behaviour) -> str:
     """The BT.CPP v4 element name for ``node``.
 
-    A loader-built node whose type is registered gets ``NodeSpec.btcpp_tag_of(hbt.params)``; a plain
+    A loader-built node gets ``NodeSpec.btcpp_tag_of(hbt.params)`` of the spec it was built from; a plain
     py_trees node maps from its class (a sequence or selector by its ``memory``); anything else is
     exported under its type name.
     """
     meta = getattr(node, "hbt", None)
-    if meta is not None and (spec := REGISTRY.get(meta.type_name)) is not None:
+    if meta is not None and (spec := meta.spec) is not None:
         return spec.btcpp_tag_of(meta.params)
     if isinstance(node, C.Sequence):
         return "Sequence" if node.memory else "ReactiveSequence"

@@ -17,7 +17,6 @@ from typing import Any, Literal
 import py_trees
 from py_trees.behaviour import Behaviour
 
-from harvest_bt.tree.registry import REGISTRY
 from harvest_bt.tree.spec import ParamInfo
 
 Kind = Literal["leaf", "decorator", "composite"]
@@ -121,10 +120,11 @@ def type_and_flags(node: Behaviour) -> list[str]:
 
 
 def declared_params(node: Behaviour) -> dict[str, ParamInfo]:
-    """The parameters the node's type declares: the class's ``PARAMS``, else its registry spec's."""
+    """The parameters the node's type declares: the class's ``PARAMS``, else those of the spec the
+    loader built it from (``hbt.spec``)."""
     declared = getattr(type(node), "PARAMS", None)
     if declared is None:
-        spec = REGISTRY.get(node_type(node))
+        spec = getattr(getattr(node, "hbt", None), "spec", None)
         declared = spec.params_spec if spec is not None else {}
     return declared
 

@@ -22,7 +22,7 @@ rs = pytest.importorskip(
     "pyrealsense2", reason="pyrealsense2 cannot be imported (is libusb-1.0-0 installed?)"
 )
 
-from harvest_bt.drivers.interfaces import Camera  # noqa: E402
+from harvest_bt.interfaces import Camera  # noqa: E402
 from harvest_bt.drivers.realsense import RealSenseCamera, RealSenseError  # noqa: E402
 
 W, H, FPS = 640, 480, 30

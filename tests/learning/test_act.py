@@ -259,7 +259,7 @@ def test_act_rgb_policy_has_no_environment_state_input(dataset, tmp_path):
 # --- the Policy driver ----------------------------------------------------------------------------
 
 def test_lerobot_policy_predicts_a_full_chunk_from_a_full_resolution_frame(trained):
-    from harvest_bt.drivers.interfaces import Policy
+    from harvest_bt.interfaces import Policy
 
     policy = LeRobotPolicy.from_checkpoint(trained.out_dir)  # the run dir: its checkpoints/last
     assert isinstance(policy, Policy)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from harvest_bt.drivers.interfaces import Motion
+from harvest_bt.interfaces import Motion
 from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
 from harvest_bt.motion.config import ArmLimits, load_arm_config
 from harvest_bt.motion.executor import CartesianExecutor

@@ -17,7 +17,6 @@ from py_trees.ports import PortsMixin
 
 from harvest_bt.tree.registry import NodeKind, NodeSpec, Registry
 from harvest_bt.tree.spec import HarvestBehaviour, NodeMeta, ParamInfo
-from harvest_bt.viz import btcpp as btcpp_module
 from harvest_bt.viz.btcpp import btcpp_tag, to_btcpp_xml
 from harvest_bt.viz.paths import node_kind, node_subtree
 
@@ -103,7 +102,7 @@ def build_tree() -> Behaviour:
         D.OneShot("Once", D.FailureIsSuccess("Try", py_trees.behaviours.Failure("Fail")),
                   policy=py_trees.common.OneShotPolicy.ON_COMPLETION),
     ])
-    rr.hbt = NodeMeta("RoundRobin", f"{base}/Rotate", {"start": 1})
+    rr.hbt = NodeMeta("RoundRobin", f"{base}/Rotate", {"start": 1}, spec=ROUND_ROBIN)
     attempt = C.Sequence("Attempt", memory=True, children=[
         leaf(Detect, "Detect", f"{base}/Detect", c_min=0.7),
         leaf(Detect, "Detect", f"{base}/Detect#2"),
@@ -115,13 +114,10 @@ def build_tree() -> Behaviour:
     return D.Repeat("Harvest", attempt, num_success=-1)
 
 
-@pytest.fixture(autouse=True)
-def registry_with_round_robin(monkeypatch: pytest.MonkeyPatch) -> None:
-    """A registry knowing only the project composite, so the tags below do not depend on the loader's."""
-    registry = Registry()
-    registry.add(NodeSpec(name="RoundRobin", kind=NodeKind.COMPOSITE, build=lambda n, p, c: None,
-                          min_children=1, max_children=None, btcpp_tag="RoundRobin"))
-    monkeypatch.setattr(btcpp_module, "REGISTRY", registry)
+#: The project composite's spec as the loader would attach it (``hbt.spec``), so the tags below do not
+#: depend on the loader's registry.
+ROUND_ROBIN = NodeSpec(name="RoundRobin", kind=NodeKind.COMPOSITE, build=lambda n, p, c: None,
+                       min_children=1, max_children=None, btcpp_tag="RoundRobin")
 
 
 # Placeholders for tags py_trees' parser does not build itself; they accept any attribute.
@@ -199,7 +195,7 @@ def test_btcpp_tag_mapping() -> None:
     assert btcpp_tag(D.OneShot("o", child, py_trees.common.OneShotPolicy.ON_COMPLETION)) == "RunOnce"
     assert btcpp_tag(D.FailureIsRunning("f", child)) == "FailureIsRunning"
     rr = RoundRobin("rr", memory=True)
-    rr.hbt = NodeMeta("RoundRobin", "t/rr")
+    rr.hbt = NodeMeta("RoundRobin", "t/rr", spec=ROUND_ROBIN)
     assert btcpp_tag(rr) == "RoundRobin"
     assert btcpp_tag(leaf(Detect, "d", "t/d")) == "Detect"
     assert btcpp_tag(child) == "AlwaysSuccess" and btcpp_tag(py_trees.behaviours.Failure("f")) == "AlwaysFailure"
@@ -283,15 +279,14 @@ def test_py_trees_parser_reads_the_export_back(tmp_path: Path) -> None:
     assert detect.attributes == {"c_min": "0.7"}
 
 
-def test_tags_and_ports_follow_the_loader_registry(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_tags_and_ports_follow_the_loader_registry() -> None:
     builtins = pytest.importorskip("harvest_bt.tree.builtins")
     registry = Registry()
     builtins.register_builtins(registry)
-    monkeypatch.setattr(btcpp_module, "REGISTRY", registry)
 
     def build(type_name: str, name: str, params: dict[str, Any], children: list[Behaviour]) -> Behaviour:
         node = registry.get(type_name).build(name, params, children)
-        node.hbt = NodeMeta(type_name, f"t/{name}", params)
+        node.hbt = NodeMeta(type_name, f"t/{name}", params, spec=registry.get(type_name))
         return node
 
     leaf_a, leaf_b = py_trees.behaviours.Success("a"), py_trees.behaviours.Running("b")

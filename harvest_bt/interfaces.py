@@ -1,14 +1,19 @@
-"""Driver interfaces (DESIGN §6): what leaves may ask of the hardware or the simulator.
+"""Driver interfaces (docs/design.md §6): what leaves and the runner may ask of the hardware or the simulator.
 
-Leaves depend on these protocols only; concrete backends (mock now; MuJoCo, RealSense, Mask R-CNN
-and LeRobot later) are chosen by a driver profile and injected at ``tree.setup(drivers=...)``.
-All poses are 4×4 homogeneous transforms in the base frame B, SI units (DESIGN §3).
+The one place the driver contracts live: the protocols of each slot (:class:`Camera`, :class:`Arm`,
+:class:`Gripper`, :class:`Detector`, :class:`Policy`, :class:`Motion`, :class:`Referee`) and the
+:class:`Drivers` bundle a profile's backend returns. Leaves depend on these protocols only; concrete
+backends (sim, mock, RealSense, the LeRobot policy) are chosen by a driver profile and injected at
+``setup(drivers=...)``. All poses are 4×4 homogeneous transforms in the base frame B, SI units
+(docs/design.md §3).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -120,14 +125,16 @@ class Motion(Protocol):
     """End-effector motion: ACT actions and point-to-point moves through IK (+ smoothing) to the arm.
 
     ``execute_action`` applies one action of a chunk over one control period (1/f s): target pose =
-    current pose ⊕ action (DESIGN §3), gripper set to the action's opening. ``start_move``/``step``
+    current pose ⊕ action (docs/design.md §3), gripper set to the action's opening. ``start_move``/``step``
     run a move to a pose over several control periods, along a straight line (``path="line"``:
     retract, back off) or in joint space (``path="joint"``: home, the bin). ``hold`` keeps the arm where it is for one
     control period (time passes: the gripper can open, a fruit can fall). ``stop`` brings the arm
-    to rest.
+    to rest. ``step_observers`` are called after every control period (the referee, the trace
+    recorder).
     """
 
     control_rate: float
+    step_observers: list[Callable[[], None]]
 
     def ee_pose(self) -> np.ndarray: ...
 
@@ -161,3 +168,61 @@ class Referee(Protocol):
     def judge(self, tree_outcome: str, tree_reason: str | None) -> dict: ...
 
     def fruits_left(self) -> list[int]: ...
+
+    def observe(self) -> None: ...
+
+
+log = logging.getLogger("harvest_bt")
+
+
+@dataclass
+class Drivers:
+    """The backends a profile selected; leaves reach them through ``setup(drivers=...)``.
+
+    ``referee`` is the ground truth of the sim and the mocks (None on a robot). ``extras`` holds
+    backend objects no leaf uses (the sim world, for tools that inspect it). :meth:`stop_all` is the
+    safe state after a fault; :meth:`close` releases what the backends hold (renderers, devices)
+    once a run is over.
+    """
+
+    clock: Clock
+    camera: Camera | None = None
+    arm: Arm | None = None
+    gripper: Gripper | None = None
+    detector: Detector | None = None
+    policy: Policy | None = None
+    motion: Motion | None = None
+    referee: Referee | None = None
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    STOP_ORDER = ("motion", "arm", "gripper", "camera")
+    CLOSE_ORDER = ("detector", "camera", "gripper", "arm")  # the policy belongs to whoever made it
+
+    def stop_all(self) -> list[str]:
+        """Stop motion first, then the arm, gripper and camera; returns the problems met (logged)."""
+        return self._call_each(self.STOP_ORDER, "stop")
+
+    def close(self) -> list[str]:
+        """Release every driver that holds something (``close()`` where a driver has one), each once
+        even when several slots share it; returns the problems met (logged), never raises."""
+        return self._call_each(self.CLOSE_ORDER, "close")
+
+    def _call_each(self, slots: tuple[str, ...], method: str) -> list[str]:
+        problems, done = [], set()
+        for name in slots:
+            driver = getattr(self, name)
+            call = getattr(driver, method, None)
+            if call is None or id(driver) in done:
+                continue
+            done.add(id(driver))
+            try:
+                call()
+            except Exception as exc:  # a failing stop/close must not prevent the others
+                problems.append(f"{name}.{method}() failed: {exc}")
+                log.error("%s.%s() failed: %s", name, method, exc)
+        return problems
+
+    def describe(self) -> dict[str, str]:
+        """Backend class per driver slot, for run summaries."""
+        return {f.name: type(getattr(self, f.name)).__name__ for f in fields(self)
+                if f.name != "extras" and getattr(self, f.name) is not None}
