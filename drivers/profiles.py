@@ -3,24 +3,28 @@
 A profile is ``trees/profiles/<name>.yaml`` (or any path)::
 
     description: what it runs on
-    backend: package.module:function   # called as function(config, seed) -> Drivers
+    backend: package.module:function   # function(config, seed, *, control_rate, policy=None) -> Drivers
     params: {k: 10}                    # tree parameter overrides for runs with this profile
     config: {...}                      # handed to the backend as is
 
 The backend is imported only when the profile is used, so the core never imports a concrete driver.
+It is called with the profile's ``config``, the run's seed, the tree's ``control_rate`` (Hz) and, when
+the caller brings one, the ``policy`` to drive the arm instead of the one the config names; runs
+assemble all this through :class:`harvest_bt.session.Session`.
 """
 
 from __future__ import annotations
 
+import copy
 import importlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from harvest_bt.interfaces import Drivers
+from harvest_bt.interfaces import Drivers, Policy
 
 KEYS = {"description", "backend", "params", "config"}
 
@@ -38,14 +42,26 @@ class Profile:
     params: dict[str, Any] = field(default_factory=dict)
     config: dict[str, Any] = field(default_factory=dict)
 
-    def build(self, seed: int | None = None) -> Drivers:
-        """Import the backend and build the drivers."""
+    def build(self, seed: int | None = None, *, control_rate: float = 12.0, policy: Policy | None = None) -> Drivers:
+        """Import the backend and build the drivers (see the module doc for the arguments)."""
         module_name, _, func_name = self.backend.partition(":")
         try:
             func = getattr(importlib.import_module(module_name), func_name)
         except (ImportError, AttributeError) as exc:
             raise ProfileError(f"{self.path}: backend '{self.backend}' cannot be loaded: {exc}") from exc
-        return func(self.config, seed)
+        return func(self.config, seed, control_rate=control_rate, policy=policy)
+
+    def with_config(self, edits: dict[str, Any]) -> Profile:
+        """A copy whose config has ``edits`` merged one level deep: a mapping merges into the mapping
+        already there (``{"demonstrator": {"speed": 0.1}}`` keeps the other options), anything else
+        replaces the value (``{"layout": None}``)."""
+        config = copy.deepcopy(self.config)
+        for key, value in edits.items():
+            if isinstance(value, dict) and isinstance(config.get(key), dict):
+                config[key] = {**config[key], **copy.deepcopy(value)}
+            else:
+                config[key] = copy.deepcopy(value)
+        return replace(self, config=config, params=dict(self.params))
 
 
 def profiles_dir() -> Path:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -119,34 +120,17 @@ def _emit(data: bytes, out: str | None, binary: bool) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from harvest_bt.drivers.profiles import ProfileError, load_profile
     from harvest_bt.metrics import format_summary
-    from harvest_bt.run import run_tree
+    from harvest_bt.session import Session
     from tqdm import tqdm
 
     try:
         profile = load_profile(args.profile)
     except ProfileError as err:
         raise UsageError(str(err)) from err
-    if "layout" in profile.config:
-        # --layout picks a preset; --seed alone generates a layout from the seed
-        if args.layout is not None:
-            profile.config["layout"] = args.layout
-        elif args.seed is not None:
-            profile.config["layout"] = None
-    elif args.layout is not None:
-        raise UsageError(f"profile '{profile.name}' has no layouts (--layout is for the sim profile)")
-    if args.policy is not None:
-        if "policy" not in profile.config:
-            raise UsageError(f"profile '{profile.name}' takes no --policy")
-        profile.config["policy"] = ({"type": "demonstrator"} if args.policy == "demonstrator"
-                                    else {"type": "act", "checkpoint": args.policy})
-    library = _library(args.trees)
-    # a profile's parameters apply where the tree has them; --set names must exist in the tree
-    scope = library.params_of(args.name)
-    overrides = {k: v for k, v in profile.params.items() if k in scope}
-    overrides.update(_parse_sets(args.set))
-    library.build(args.name, overrides=overrides)  # validate the overrides before any driver starts
+    session = Session.create(args.name, profile, trees=args.trees or (), config=_run_config(args, profile),
+                             params=_parse_sets(args.set))
     try:
-        drivers = profile.build(seed=args.seed)
+        drivers = session.open_drivers(seed=args.seed)
     except ValueError as err:
         raise UsageError(str(err)) from err
     out_dir = Path(args.out or f"runs/{args.name}")
@@ -167,10 +151,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             progress.set_postfix_str(f"run clock {clock_s:.1f} s", refresh=False)
 
     try:
-        report = run_tree(library, args.name, drivers, out_dir=out_dir, overrides=overrides,
-                          max_ticks=args.max_ticks, on_attempt=on_attempt, on_tick=on_tick)
+        report = session.run(drivers, out_dir=out_dir, max_ticks=args.max_ticks, on_attempt=on_attempt,
+                             on_tick=on_tick)
     finally:
         progress.close()
+        drivers.close()
     left = report.summary.get("fruits_left")
     print(f"episode ended: {report.end_reason}" + ("" if left is None else f"; fruits left on the tree: {len(left)}"))
     print(format_summary(report.summary))
@@ -182,6 +167,25 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"harvest-bt: fault: {report.error}; tree halted, drivers stopped", file=sys.stderr)
         return EXIT_FAULT
     return 0
+
+
+def _run_config(args: argparse.Namespace, profile: Any) -> dict[str, Any]:
+    """The profile config edits of `run`'s --layout, --seed and --policy."""
+    edits: dict[str, Any] = {}
+    if "layout" in profile.config:
+        # --layout picks a preset; --seed alone generates a layout from the seed
+        if args.layout is not None:
+            edits["layout"] = args.layout
+        elif args.seed is not None:
+            edits["layout"] = None
+    elif args.layout is not None:
+        raise UsageError(f"profile '{profile.name}' has no layouts (--layout is for the sim profile)")
+    if args.policy is not None:
+        if "policy" not in profile.config:
+            raise UsageError(f"profile '{profile.name}' takes no --policy")
+        edits["policy"] = ({"type": "demonstrator"} if args.policy == "demonstrator"
+                           else {"type": "act", "checkpoint": args.policy})
+    return edits
 
 
 def cmd_collect(args: argparse.Namespace) -> int:
@@ -280,6 +284,9 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    # The application's one process-wide setting: MuJoCo renders headless (EGL, Mesa on a CPU) unless
+    # the user chose a GL backend; it must be set before mujoco is first imported.
+    os.environ.setdefault("MUJOCO_GL", "egl")
     logging.basicConfig(level=logging.WARNING if not getattr(args, "verbose", False) else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")
     from harvest_bt.tree.errors import TreeLoadError

@@ -22,6 +22,7 @@ params:
   gamma: 0.8
   T_max: 5              # misses tolerated before abort, cycles
   # Policy execution (paper: H = 100, k = 50 at 12 Hz) and budgets
+  control_rate: 12.0    # f: control and observation rate, Hz (one action per period; the drivers and the policy run at it)
   k: 50                 # actions executed per policy query
   attempt_budget: 10.0  # policy phase of one attempt, s (run clock)
   max_attempts: 30      # attempts per episode

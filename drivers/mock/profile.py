@@ -7,15 +7,18 @@ from typing import Any
 import numpy as np
 
 from harvest_bt.method.transforms import pose_to_matrix, matrix_to_rotvec
-from harvest_bt.interfaces import Drivers
+from harvest_bt.interfaces import Drivers, Policy
 
 from .devices import (R_FORWARD, ManualClock, MockArm, MockCamera, MockDetector, MockGripper, MockMotion,
                       MockReferee, ServoPolicy)
 from .scene import MockScene
 
 
-def build(config: dict[str, Any], seed: int | None = None) -> Drivers:
-    """Mock drivers on one scripted scene; ``seed`` jitters the fruit positions by up to ±1 cm."""
+def build(config: dict[str, Any], seed: int | None = None, *, control_rate: float = 12.0,
+          policy: Policy | None = None) -> Drivers:
+    """Mock drivers on one scripted scene; ``seed`` jitters the fruit positions by up to ±1 cm.
+
+    ``control_rate`` is the tree's (Hz); ``policy``, when given, replaces the servo policy."""
     scene = MockScene.from_config(config.get("scene", {}))
     if seed is not None:
         rng = np.random.default_rng(seed)
@@ -33,12 +36,13 @@ def build(config: dict[str, Any], seed: int | None = None) -> Drivers:
     tcp = lambda: arm.joint_positions()[:3]  # noqa: E731
     gripper = MockGripper(scene, tcp, grasp_radius=float(config.get("grasp_radius", 0.02)))
     motion = MockMotion(arm, gripper, clock, scene, home=home, T_EC=T_EC,
-                        control_rate=float(config.get("control_rate", 12.0)))
+                        control_rate=float(control_rate))
     camera = MockCamera(scene, motion, clock, K, (height, width),
                         lost_frames=set(config.get("lost_frames", [])))
     detector = MockDetector(scene, camera, confidence=float(config.get("confidence", 0.9)))
-    pol = config.get("policy", {})
-    policy = ServoPolicy(chunk_size=int(pol.get("chunk_size", 100)), step=float(pol.get("step", 0.01)))
+    if policy is None:
+        pol = config.get("policy", {})
+        policy = ServoPolicy(chunk_size=int(pol.get("chunk_size", 100)), step=float(pol.get("step", 0.01)))
     referee = MockReferee(scene, gripper, motion)
     motion.step_observers.append(referee.observe)
     return Drivers(clock=clock, camera=camera, arm=arm, gripper=gripper, detector=detector, policy=policy,

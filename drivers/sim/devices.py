@@ -113,7 +113,11 @@ class SimCamera:
         return self.last.to_frame()
 
     def stop(self) -> None:
-        """The renderer is released with the world."""
+        """Nothing to stop between frames (a halt leaves the renderer ready for the next run)."""
+
+    def close(self) -> None:
+        """Release the renderer's GL context (``Drivers.close`` at the end of a run)."""
+        self.renderer.close()
 
 
 class SimGroundTruthDetector:

@@ -17,11 +17,11 @@ from typing import Any
 
 import numpy as np
 
-from harvest_bt.drivers.demonstrator import ScriptedDemonstrator
+from harvest_bt.drivers.policies import make_policy
 from harvest_bt.motion.config import ArmLimits, load_arm_config
 from harvest_bt.motion.executor import CartesianExecutor
 from harvest_bt.motion.kinematics import ArmKinematics
-from harvest_bt.interfaces import Drivers
+from harvest_bt.interfaces import Drivers, Policy
 
 from .devices import SimArm, SimCamera, SimClock, SimGripper, SimGroundTruthDetector, SimReferee
 from .layouts import GENERATOR_PARAMS, generate_layout, list_layouts, preset_variant
@@ -96,24 +96,12 @@ def bin_configuration(kinematics: ArmKinematics, position) -> np.ndarray:
     return result.q
 
 
-def make_policy(policy_config: dict[str, Any], control_rate: float, seed: int,
-                demonstrator: dict[str, Any] | None = None):
-    """``type: demonstrator`` (options from ``demonstrator``, then the policy config's own) or
-    ``type: act`` with ``checkpoint``: a LeRobot checkpoint path or ``shipped:<name>``."""
-    kind = policy_config.pop("type", "demonstrator")
-    if kind == "demonstrator":
-        return ScriptedDemonstrator(control_rate=control_rate, seed=seed, **{**(demonstrator or {}), **policy_config})
-    if kind == "act":
-        from harvest_bt.learning.policies import LeRobotPolicy
+def build(config: dict[str, Any], seed: int | None = None, *, control_rate: float = 12.0,
+          policy: Policy | None = None) -> Drivers:
+    """The MuJoCo canopy with the sim arm, gripper, camera, ground-truth detector and referee.
 
-        if "checkpoint" not in policy_config:
-            raise ValueError("sim profile: policy type 'act' needs a 'checkpoint' path")
-        return LeRobotPolicy.from_checkpoint(policy_config["checkpoint"])
-    raise ValueError(f"sim profile: unknown policy type {kind!r} (available: demonstrator, act)")
-
-
-def build(config: dict[str, Any], seed: int | None = None) -> Drivers:
-    """The MuJoCo canopy with the sim arm, gripper, camera, ground-truth detector and referee."""
+    ``control_rate`` is the tree's (Hz); ``policy``, when given, drives the arm instead of the one
+    the config's ``policy`` names (a checkpoint loaded once for many runs)."""
     noise_seed = 0 if seed is None else int(seed)
     camera_config = CameraConfig(**_options(CameraConfig, dict(config.get("camera", {}), seed=noise_seed), "camera"))
     world = SimWorld(select_layout(config, seed), timestep=float(config.get("timestep", 1.0 / 480.0)),
@@ -129,9 +117,10 @@ def build(config: dict[str, Any], seed: int | None = None) -> Drivers:
                                named_poses={}, named_configurations={
                                    "home": np.asarray(HOME_Q),
                                    "bin": bin_configuration(kinematics, config.get("bin_position", BIN_DROP_POSITION))},
-                               workspace=WORKSPACE, **config.get("motion", {}))
-    policy = make_policy(dict(config.get("policy", {"type": "demonstrator"})), motion.control_rate, noise_seed + 3,
-                         demonstrator=config.get("demonstrator"))
+                               workspace=WORKSPACE, **{"control_rate": control_rate, **config.get("motion", {})})
+    if policy is None:
+        policy = make_policy(dict(config.get("policy", {"type": "demonstrator"})), motion.control_rate,
+                             noise_seed + 3, demonstrator=config.get("demonstrator"))
     referee = SimReferee(world, gripper)
     motion.step_observers.append(referee.observe)
     return Drivers(clock=SimClock(world), camera=camera, arm=arm, gripper=gripper, detector=detector,

@@ -1,0 +1,35 @@
+"""The policy of a profile from its ``policy`` config: the scripted demonstrator or a LeRobot checkpoint.
+
+One factory for every backend and for the callers that make a policy themselves (the evaluation
+loads a checkpoint once for all its episodes): ``{type: demonstrator, ...options}`` is
+:class:`~harvest_bt.drivers.demonstrator.ScriptedDemonstrator` (options from the profile's
+``demonstrator`` entry, then the policy config's own), ``{type: act, checkpoint: PATH | shipped:NAME}``
+is :class:`~harvest_bt.policy.lerobot.LeRobotPolicy`. The control rate is the tree's
+(``control_rate``, docs/design.md §4): the demonstrator's speeds are per control period.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from harvest_bt.interfaces import Policy
+
+from .demonstrator import ScriptedDemonstrator
+
+POLICY_TYPES = ("demonstrator", "act")
+
+
+def make_policy(policy_config: dict[str, Any], control_rate: float, seed: int,
+                demonstrator: dict[str, Any] | None = None) -> Policy:
+    """The policy ``policy_config`` names (see the module doc); a one-line ValueError for a bad one."""
+    config = dict(policy_config)
+    kind = config.pop("type", "demonstrator")
+    if kind == "demonstrator":
+        return ScriptedDemonstrator(control_rate=control_rate, seed=seed, **{**(demonstrator or {}), **config})
+    if kind == "act":
+        from harvest_bt.policy.lerobot import LeRobotPolicy
+
+        if "checkpoint" not in config:
+            raise ValueError("policy type 'act' needs a 'checkpoint' path")
+        return LeRobotPolicy.from_checkpoint(config["checkpoint"])
+    raise ValueError(f"unknown policy type {kind!r} (available: {', '.join(POLICY_TYPES)})")
