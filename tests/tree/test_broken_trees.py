@@ -11,46 +11,16 @@ from pathlib import Path
 
 import py_trees
 import pytest
-from py_trees.common import Status
 
 from harvest_bt.tree import located_yaml
-from harvest_bt.tree.builtins import register_builtins
 from harvest_bt.tree.errors import TreeError, TreeLoadError, format_errors
 from harvest_bt.tree.loader import TreeLibrary
 from harvest_bt.tree.registry import Registry
-from harvest_bt.tree.spec import HarvestBehaviour, ParamInfo
+from standins import Detect, Execute, TrackTarget, standin_registry
+
 
 CORPUS = Path(__file__).parent / "broken_trees"
 EXPECT = "# expect: "
-
-
-class Detect(HarvestBehaviour):
-    """Test stand-in for detection."""
-
-    PARAMS = {"c_min": ParamInfo(float, default_value=0.5, minimum=0.0, maximum=1.0)}
-
-    def update(self) -> Status:
-        return Status.SUCCESS
-
-
-class TrackTarget(HarvestBehaviour):
-    """Test stand-in for target tracking."""
-
-    PARAMS = {
-        "T_max": ParamInfo(int, default_value=5, minimum=0),
-        "alpha": ParamInfo(float, default_value=0.5, minimum=0.0, maximum=1.0),
-        "tau_iou": ParamInfo(float, default_value=0.3, minimum=0.0, maximum=1.0),
-    }
-
-    def update(self) -> Status:
-        return Status.SUCCESS
-
-
-class Execute(HarvestBehaviour):
-    """Test stand-in for chunk execution."""
-
-    def update(self) -> Status:
-        return Status.SUCCESS
 
 
 @pytest.fixture(autouse=True)
@@ -60,11 +30,7 @@ def clean_blackboard() -> None:
 
 @pytest.fixture
 def registry() -> Registry:
-    reg = Registry()
-    register_builtins(reg)
-    for cls in (Detect, TrackTarget, Execute):
-        reg.add_leaf(cls.__name__, cls, origin=__name__)
-    return reg
+    return standin_registry(Detect, TrackTarget, Execute)
 
 
 def cases() -> list[str]:

@@ -11,74 +11,14 @@ import pytest
 from py_trees.common import Status
 
 from harvest_bt.tree import loader
-from harvest_bt.tree.builtins import register_builtins
 from harvest_bt.tree.controls import RecoveryNode, Timeout
 from harvest_bt.tree.errors import TreeLoadError
 from harvest_bt.tree.loader import TreeLibrary, default_tree_paths
 from harvest_bt.tree.registry import Registry
-from harvest_bt.tree.spec import HarvestBehaviour, NodeMeta, ParamInfo
+from harvest_bt.tree.spec import NodeMeta
+from standins import Boom, Detect, Scripted, Shaped, TrackTarget, standin_registry
 
 FIXTURES = Path(__file__).parent / "fixtures" / "trees"
-
-
-class Detect(HarvestBehaviour):
-    """Test stand-in for detection."""
-
-    PARAMS = {"c_min": ParamInfo(float, default_value=0.5, minimum=0.0, maximum=1.0)}
-
-    def update(self) -> Status:
-        return Status.SUCCESS
-
-
-class TrackTarget(HarvestBehaviour):
-    """Test stand-in for target tracking."""
-
-    PARAMS = {
-        "T_max": ParamInfo(int, default_value=5, minimum=0),
-        "alpha": ParamInfo(float, default_value=0.5, minimum=0.0, maximum=1.0),
-    }
-
-    def update(self) -> Status:
-        return Status.FAILURE
-
-
-class Scripted(HarvestBehaviour):
-    """Returns the statuses of ``script`` in turn, cycling; ``tag`` is any value, kept for the tests."""
-
-    PARAMS = {"script": ParamInfo(list[str]), "tag": ParamInfo(Any, required=False)}
-
-    def __init__(self, name: str, **params: Any) -> None:
-        super().__init__(name, **params)
-        self.ticks = 0
-
-    def update(self) -> Status:
-        script = self.params["script"]
-        self.ticks += 1
-        return Status[script[(self.ticks - 1) % len(script)]]
-
-
-class Shaped(HarvestBehaviour):
-    """A leaf with composite parameter types."""
-
-    PARAMS = {
-        "offset": ParamInfo(tuple[float, ...], required=False),
-        "gain": ParamInfo((int, float), default_value=1),
-        "mode": ParamInfo(str | None, required=False),
-        "table": ParamInfo(dict, required=False),
-    }
-
-    def update(self) -> Status:
-        return Status.SUCCESS
-
-
-class Boom(HarvestBehaviour):
-    """A leaf whose constructor fails, as one with a bad driver configuration would."""
-
-    def __init__(self, name: str, **params: Any) -> None:
-        raise RuntimeError("no camera configured")
-
-    def update(self) -> Status:
-        return Status.SUCCESS
 
 
 @pytest.fixture(autouse=True)
@@ -88,11 +28,7 @@ def clean_blackboard() -> None:
 
 @pytest.fixture
 def registry() -> Registry:
-    reg = Registry()
-    register_builtins(reg)
-    for cls in (Detect, TrackTarget, Scripted, Shaped, Boom):
-        reg.add_leaf(cls.__name__, cls, origin=__name__)
-    return reg
+    return standin_registry(Detect, TrackTarget, Scripted, Shaped, Boom)
 
 
 @pytest.fixture
@@ -131,7 +67,7 @@ def test_bare_string_nodes_and_settings(library: TreeLibrary) -> None:
     assert root.name == "Attempt"
     first, track = root.children[0], root.children[1]
     assert isinstance(first, Detect) and first.name == "Detect" and first.params == {"c_min": 0.5}
-    assert isinstance(track, TrackTarget) and track.params == {"T_max": 5, "alpha": 0.7}
+    assert isinstance(track, TrackTarget) and track.params == {"T_max": 5, "alpha": 0.7, "tau_iou": 0.3}
     assert root.children[4].params == {"c_min": 1.0} and isinstance(root.children[4].params["c_min"], float)
 
 
@@ -167,7 +103,7 @@ def test_subtree_overrides_propagate_into_nested_subtrees(library: TreeLibrary) 
 
 def test_build_overrides_act_at_the_top_and_propagate(library: TreeLibrary) -> None:
     nodes = by_path(library.build("harvest", {"T_max": 2, "alpha": 0.25}))
-    assert nodes["harvest/Attempt/TrackTarget"].params == {"T_max": 2, "alpha": 0.25}
+    assert nodes["harvest/Attempt/TrackTarget"].params == {"T_max": 2, "alpha": 0.25, "tau_iou": 0.3}
     assert nodes["harvest/Attempt/approach/Approach/Track"].params["T_max"] == 0     # inner override wins
     assert nodes["harvest/Attempt/Deliver/Sequence/TrackTarget"].params["T_max"] == 2  # outer reaches other files
 
