@@ -16,6 +16,16 @@ REPO = Path(__file__).resolve().parents[1]
 MOCK_PROFILE = yaml.safe_load((REPO / "trees" / "profiles" / "mock.yaml").read_text())
 
 
+LEARNING_TESTS = Path(__file__).resolve().parent / "learning"
+
+
+def pytest_collection_modifyitems(config, items):
+    """Every test under tests/learning/ carries the ``learning`` marker (``-m "not learning"`` skips them)."""
+    for item in items:
+        if LEARNING_TESTS in Path(str(item.fspath)).resolve().parents:
+            item.add_marker(pytest.mark.learning)
+
+
 @pytest.fixture(autouse=True)
 def clean_blackboard():
     """py_trees' blackboard is process-wide: give every test an empty one."""

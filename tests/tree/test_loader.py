@@ -3,6 +3,7 @@ built trees tick as py_trees trees. Uses test-only leaves in a fresh registry wi
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -10,7 +11,7 @@ import py_trees
 import pytest
 from py_trees.common import Status
 
-from harvest_bt.tree import loader
+from harvest_bt.tree import sources
 from harvest_bt.tree.controls import RecoveryNode, Timeout
 from harvest_bt.tree.errors import TreeLoadError
 from harvest_bt.tree.loader import TreeLibrary, default_tree_paths
@@ -205,15 +206,15 @@ def test_default_tree_paths_and_harvest_bt_tree_path(registry: Registry, tmp_pat
     write(shipped / "profiles" / "sim.yaml", "not: a tree file")     # trees/profiles/ is not scanned
     write(shipped / "base.yaml", "trees:\n  base:\n    root: Detect\n")
     single = write(tmp_path / "single.yaml", "trees:\n  single:\n    root: TrackTarget\n")
-    monkeypatch.setattr(loader, "shipped_trees_dir", lambda: shipped)
-    monkeypatch.setenv("HARVEST_BT_TREE_PATH", f"{FIXTURES}{loader.os.pathsep}{single}")
+    monkeypatch.setattr(sources, "shipped_trees_dir", lambda: shipped)
+    monkeypatch.setenv("HARVEST_BT_TREE_PATH", f"{FIXTURES}{os.pathsep}{single}")
     assert default_tree_paths() == [shipped, FIXTURES, single]
     library = TreeLibrary.load(registry=registry)
     assert {"base", "single", "harvest"} <= set(library.names())
 
 
 def test_shipped_trees_dir_is_the_harvest_bt_trees_package() -> None:
-    shipped = loader.shipped_trees_dir()
+    shipped = sources.shipped_trees_dir()
     assert shipped is None or shipped.name == "trees"
 
 
