@@ -179,6 +179,10 @@ class RealSenseCamera:
         pipeline, self._pipeline, self._playback, self._align = self._pipeline, None, None, None
         pipeline.stop()
 
+    def close(self) -> None:
+        """Release the device at the end of a run (``Drivers.close``): :meth:`stop`."""
+        self.stop()
+
     def __enter__(self) -> RealSenseCamera:
         self.start()
         return self
