@@ -35,8 +35,9 @@ from typing import Any
 
 import numpy as np
 
-ASSETS = Path(__file__).resolve().parent / "assets"
-DEFAULT_URDF = ASSETS / "harvest_arm.urdf"
+from harvest_bt.motion.config import default_arm_yaml
+
+DEFAULT_URDF = default_arm_yaml().parent / "harvest_arm.urdf"
 
 Vec3 = tuple[float, float, float]
 

@@ -7,7 +7,6 @@ description shared by MuJoCo and Pinocchio; :class:`ArmLimits` joins both source
 
 from __future__ import annotations
 
-import importlib.util
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,12 +19,14 @@ if TYPE_CHECKING:
     from .kinematics import ArmKinematics
 
 
+#: The arm descriptions shipped with harvest-bt: one folder per arm with its URDF and ``arm.yaml``.
+ARMS_DIR = Path(__file__).resolve().parent.parent / "arms"
+
+
 def default_arm_yaml() -> Path:
-    """The ``arm.yaml`` shipped with the simulated canopy's assets."""
-    spec = importlib.util.find_spec("harvest_bt.drivers.sim")
-    if spec is None or not spec.submodule_search_locations:
-        raise FileNotFoundError("package harvest_bt.drivers.sim is not installed: no default arm.yaml")
-    return Path(spec.submodule_search_locations[0]) / "assets" / "arm.yaml"
+    """The ``arm.yaml`` of the shipped harvest arm (``harvest_bt/arms/harvest_arm/``), the one the
+    simulated canopy builds its MuJoCo world from."""
+    return ARMS_DIR / "harvest_arm" / "arm.yaml"
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,7 @@
      wrist RGB-D camera. One description for both MuJoCo (physics) and Pinocchio (kinematics, IK).
      The base is a 0.35 m pedestal (shoulder at 0.45 m), so the canopy's fruits are reached with the
      wrist bent, away from the wrist singularity of a straight forearm.
-     Frames (DESIGN §3): base B = base_link (z up); E = tcp, between the fingertips, z = approach
+     Frames (docs/design.md §3): base B = base_link (z up); E = tcp, between the fingertips, z = approach
      axis, fingers open along ±y; camera_optical = the camera frame C in the OpenCV convention
      (x right, y down, z along the optical axis), i.e. the hand-eye calibration T_C^E: 5 cm to the
      -x_E side of the hand and 10 cm behind the tcp, so with x_E pointing down (the reachable way to

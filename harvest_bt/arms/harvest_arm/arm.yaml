@@ -1,4 +1,4 @@
-# Limits of harvest_arm that URDF cannot hold, and its named poses. Units: rad, rad/s, rad/s^2, rad/s^3.
+# Limits of harvest_arm that URDF cannot hold. Units: rad, rad/s, rad/s^2, rad/s^3.
 urdf: harvest_arm.urdf
 arm_joints: [joint1, joint2, joint3, joint4, joint5, joint6]
 gripper_joint: finger_left_joint
