@@ -6,6 +6,7 @@ import numpy as np
 
 from harvest_bt import blackboard as bbk
 from harvest_bt.method.candidates import build_candidates
+from harvest_bt.method.params import PERCEPTION
 from harvest_bt.tree.registry import register_leaf
 from harvest_bt.tree.spec import HarvestBehaviour, ParamInfo
 
@@ -37,22 +38,23 @@ class Detect(HarvestBehaviour):
 @register_leaf()
 class BuildCandidates(HarvestBehaviour):
     """Form the candidate set: confidence floor, depth check and EDT search (eq. 5), back-projection
-    to the base frame (eq. 6) and the occlusion index (eq. 7). Succeeds with an empty set too."""
+    to the base frame (eq. 6) and the occlusion index (eq. 7). Succeeds with an empty set too. The
+    defaults are :data:`harvest_bt.method.params.PERCEPTION`'s."""
 
     PARAMS = {
-        "c_min": ParamInfo(float, required=False, default_value=0.5, minimum=0.0, maximum=1.0,
+        "c_min": ParamInfo(float, required=False, default_value=PERCEPTION.c_min, minimum=0.0, maximum=1.0,
                            description="detection confidence floor c_min"),
-        "tau_z": ParamInfo(float, required=False, default_value=0.015, minimum=0.0,
+        "tau_z": ParamInfo(float, required=False, default_value=PERCEPTION.tau_z, minimum=0.0,
                            description="depth consistency threshold τ_z of eq. (5) (m)"),
-        "window": ParamInfo(int, required=False, default_value=21, minimum=1,
+        "window": ParamInfo(int, required=False, default_value=PERCEPTION.window, minimum=1,
                             description="side of the search window W of eq. (5) (px)"),
-        "lambda_d": ParamInfo(float, required=False, default_value=1.0, minimum=0.0,
+        "lambda_d": ParamInfo(float, required=False, default_value=PERCEPTION.lambda_d, minimum=0.0,
                               description="EDT weight λ_d of eq. (5) (per px)"),
-        "lambda_z": ParamInfo(float, required=False, default_value=200.0, minimum=0.0,
+        "lambda_z": ParamInfo(float, required=False, default_value=PERCEPTION.lambda_z, minimum=0.0,
                               description="depth weight λ_z of eq. (5) (per m)"),
-        "delta": ParamInfo(float, required=False, default_value=0.01, minimum=0.0,
+        "delta": ParamInfo(float, required=False, default_value=PERCEPTION.delta, minimum=0.0,
                            description="occluder depth margin δ of eq. (7) (m)"),
-        "r": ParamInfo(int, required=False, default_value=3, minimum=0,
+        "r": ParamInfo(int, required=False, default_value=PERCEPTION.r, minimum=0,
                        description="boundary dilation r of eq. (7) (px)"),
     }
     READS = bbk.ports(bbk.FRAME, bbk.DETECTIONS)

@@ -14,14 +14,13 @@ import os
 import tempfile
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-from harvest_bt.drivers.profiles import load_profile  # noqa: E402
-from harvest_bt.run import run_tree  # noqa: E402
-from harvest_bt.tree.loader import TreeLibrary  # noqa: E402
+from harvest_bt.drivers.profiles import load_profile
+from harvest_bt.run import run_tree
+from harvest_bt.tree.loader import TreeLibrary
 
 
 def main() -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; MuJoCo loads with the sim profile
     library = TreeLibrary.load()
     totals = {False: [0.0, 0.0], True: [0.0, 0.0]}
     for layout in ("sparse", "moderate", "dense", "clustered"):

@@ -25,9 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
-import numpy as np  # noqa: E402
+import numpy as np
 
 
 def bench_inference(checkpoint: str, queries: int) -> None:
@@ -95,6 +93,7 @@ def main() -> None:
     parser.add_argument("--train-steps", type=int, default=40)
     parser.add_argument("--eval", action="store_true", help="also time one full evaluation (25 cases)")
     args = parser.parse_args()
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering, for the demonstrations and the evaluation
     bench_inference(args.checkpoint, args.queries)
     if args.train_steps > 0:
         bench_training(args.dataset, args.method, args.train_steps)

@@ -16,18 +16,16 @@ import os
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 import argparse  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402
+from typing import TYPE_CHECKING  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from harvest_bt.drivers.sim.groundtruth import ground_truth  # noqa: E402
-from harvest_bt.drivers.sim.layouts import preset  # noqa: E402
-from harvest_bt.drivers.sim.render import SimRenderer  # noqa: E402
-from harvest_bt.drivers.sim.world import HOME_Q, SimWorld  # noqa: E402
+if TYPE_CHECKING:
+    from harvest_bt.drivers.sim.world import SimWorld
 
 
 def bench_physics(world: SimWorld, steps: int, substeps: int = 4) -> tuple[float, float]:
@@ -42,7 +40,7 @@ def bench_physics(world: SimWorld, steps: int, substeps: int = 4) -> tuple[float
     for k in range(n):
         t = (k + 1) * dt
         w = 2 * np.pi * freq
-        q = HOME_Q + amp * np.sin(w * t)
+        q = world.initial_q + amp * np.sin(w * t)
         qd = amp * w * np.cos(w * t)
         world.set_arm_targets(q, qd, duration=dt)
         if k % 60 == 0:
@@ -59,6 +57,11 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--layout", default="moderate")
     args = ap.parse_args()
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; before MuJoCo is first imported
+    from harvest_bt.drivers.sim.groundtruth import ground_truth
+    from harvest_bt.drivers.sim.presets import preset
+    from harvest_bt.drivers.sim.render import SimRenderer
+    from harvest_bt.drivers.sim.world import SimWorld
 
     world = SimWorld(preset(args.layout))
     bench_physics(world, 400)  # warm-up

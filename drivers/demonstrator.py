@@ -1,4 +1,4 @@
-"""The scripted demonstrator: a chunk policy that plays the teleoperator (DESIGN §6, §8).
+"""The scripted demonstrator: a chunk policy that plays the teleoperator (docs/design.md §6, §8).
 
 From the harvest-point state e_t and the end-effector state x_t it does what a person with a leader
 arm does: line the gripper up with the fruit on the approach axis (pre-grasp, fingers horizontal),
@@ -6,42 +6,18 @@ come in along that axis until the fingers enclose the fruit body, and close. It 
 same Policy interface as ACT, so it drives the same tree, records the demonstrations ACT learns
 from, and runs `harvest-bt run harvest` until a learned policy exists.
 
-The approach axis is the horizontal radial direction from the base to P̂, the same convention as
-the pre-grasp pose of the scheduler (eq. 8). Like a person it trusts the last known P̂ while the
-target is held (v = 0). Noise and speed are configurable; a seed makes it reproducible.
+The approach axis and the grasp orientation are :mod:`harvest_bt.method.approach`'s, the
+convention of the scheduler's pre-grasp pose (eq. 8). Like a person it trusts the last known P̂
+while the target is held (v = 0). Noise and speed are configurable; a seed makes it reproducible.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from harvest_bt.method.approach import approach_axis, grasp_orientation
 from harvest_bt.method.scheduling import pregrasp_position
 from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
-
-DOWN = np.array([0.0, 0.0, -1.0])
-
-
-def approach_axis(P: np.ndarray) -> np.ndarray:
-    """Unit horizontal direction from the base z axis to P (x_B when P is on the axis)."""
-    radial = np.array([P[0], P[1], 0.0])
-    n = np.linalg.norm(radial)
-    return radial / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
-
-
-def approach_frame(P: np.ndarray) -> np.ndarray:
-    """Rows: the approach axis at P, the sideways direction z × axis, and up (axis × side)."""
-    axis = approach_axis(np.asarray(P, dtype=float))
-    side = np.cross([0.0, 0.0, 1.0], axis)
-    return np.stack([axis, side, np.cross(axis, side)])
-
-
-def grasp_orientation(axis: np.ndarray) -> np.ndarray:
-    """R_BE with the tool z along ``axis`` and x down, so the fingers (±y_E) open horizontally and the
-    wrist camera (mounted on the −x_E side of the hand) looks from above the gripper, image upright."""
-    z = axis / np.linalg.norm(axis)
-    x = DOWN - z * (DOWN @ z)
-    x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(z, x), z])
 
 
 class ScriptedDemonstrator:

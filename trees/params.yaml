@@ -1,5 +1,6 @@
-# Parameters of HarvestPoint-ACT shared by every shipped tree (DESIGN §4). Set once here; trees
+# Parameters of HarvestPoint-ACT shared by every shipped tree (docs/design.md §4). Set once here; trees
 # reference them as $name, and a Subtree call (or `harvest-bt run --set name=value`) overrides them.
+# The method's parameters equal the code's defaults (harvest_bt/method/params.py); a test keeps them so.
 params:
   # Perception, eq. (4)-(7)
   c_min: 0.5            # detection confidence floor

@@ -12,12 +12,11 @@ import logging
 
 import numpy as np
 
+from harvest_bt.method.approach import approach_frame, grasp_orientation
 from harvest_bt.method.transforms import matrix_to_rotvec
 from harvest_bt.types import Detection, RGBDFrame
 
-from ..demonstrator import approach_frame, grasp_orientation
-from .groundtruth import ground_truth
-from .layouts import harvest_point
+from .groundtruth import annotated_harvest_point, ground_truth
 from .render import RenderOutput, SimRenderer
 from .world import SimWorld
 
@@ -191,7 +190,7 @@ class SimReferee:
         orientation (tool z on the axis, fingers opening horizontally); ``tool_axis_deg``, the tool
         z axis's angle to the approach axis alone; ``gripper_opening`` (1 open, 0 closed)."""
         w, i = self.world, self.target
-        P = harvest_point(w.fruit_centre(i), w.fruit_radius(i), w.fruit_stem_anchor(i))
+        P = annotated_harvest_point(w.fruit_centre(i), w.fruit_radius(i), w.fruit_stem_anchor(i))
         F = approach_frame(P)
         T = w.tcp_pose()
         R = T[:3, :3]

@@ -14,26 +14,40 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from harvest_bt.method.approach import approach_axis
 from harvest_bt.method.occlusion import occlusion_index
+from harvest_bt.method.params import PERCEPTION
 from harvest_bt.method.perception import mask_median_depth
 
-from .layouts import HARVEST_POINT_ELEVATION, harvest_point
+from .layout import unit
+
+#: Elevation of the annotated harvest point below the fruit's equator, away from the stem (rad).
+HARVEST_POINT_ELEVATION = math.radians(15.0)
 
 
-def annotated_harvest_point(centre, radius, stem_anchor, base_origin=(0.0, 0.0, 0.0),
+def annotated_harvest_point(centre: ArrayLike, radius: float, stem_anchor: ArrayLike,
                             elevation: float = HARVEST_POINT_ELEVATION) -> np.ndarray:
     """The annotated harvest point (3-D, B): where a gripper approaching from the robot can close on
     the fruit body clear of the peduncle and the branch.
 
     Rule: take h, the horizontal unit vector from the fruit centre towards the robot's base axis
-    (``base_origin``), and s, the unit vector from the centre to the stem anchor (up, for a hanging
-    fruit). The point is on the sphere in the direction cos(β)·h − sin(β)·s (normalised), with
-    β = ``elevation`` = 15°: the point of the body that faces the robot horizontally, moved a little
-    below the equator, away from the stem. A gripper whose fingers close horizontally there grips
-    the widest part of the body while the peduncle and the branch stay above its fingers.
+    (the approach axis reversed, :func:`~harvest_bt.method.approach.approach_axis`), and s, the unit
+    vector from the centre to the stem anchor (up, for a hanging fruit). The point is on the sphere
+    in the direction cos(β)·h − sin(β)·s (normalised), with β = ``elevation`` = 15°: the point of
+    the body that faces the robot horizontally, moved a little below the equator, away from the
+    stem. A gripper whose fingers close horizontally there grips the widest part of the body while
+    the peduncle and the branch stay above its fingers. The layout generator places fruits by it
+    too (reach and visibility of this point).
     """
-    return harvest_point(centre, radius, stem_anchor, base_origin, elevation)
+    c = np.asarray(centre, float)
+    h = -approach_axis(c)
+    s = np.asarray(stem_anchor, float) - c
+    ns = np.linalg.norm(s)
+    s = s / ns if ns > 1e-9 else np.array([0.0, 0.0, 1.0])
+    u = math.cos(elevation) * h - math.sin(elevation) * s
+    return c + float(radius) * unit(u)
 
 
 @dataclass
@@ -118,7 +132,8 @@ def projected_disc(centre_C, radius: float, K: np.ndarray, shape: tuple[int, int
 
 
 def ground_truth(world, render_output, min_pixels: int = 1, use_sensor_depth: bool = False,
-                 delta: float = 0.01, r: int = 3, include_detached: bool = False) -> list[FruitTruth]:
+                 delta: float = PERCEPTION.delta, r: int = PERCEPTION.r,
+                 include_detached: bool = False) -> list[FruitTruth]:
     """Ground truth of the fruits still on the tree (magnet on) with at least ``min_pixels`` visible.
 
     φ uses the other fruits' visible masks (every other fruit in the frame, on the tree or not) and

@@ -2,8 +2,8 @@
 
 ``config`` keys (all optional; see trees/profiles/sim.yaml): ``layout`` (a preset name; with a run
 seed and no layout, a layout is generated from the seed), ``layout_params`` (without a preset: the
-generator's arguments for that layout, :data:`~.layouts.GENERATOR_PARAMS`), ``layout_variant`` (0: the preset itself;
-n ≥ 1: another layout of the preset's kind, :func:`~.layouts.preset_variant`), ``timestep``, ``servo_rate``, ``camera``
+generator's arguments for that layout, :data:`~.generator.GENERATOR_PARAMS`), ``layout_variant`` (0: the preset itself;
+n ≥ 1: another layout of the preset's kind, :func:`~.presets.preset_variant`), ``timestep``, ``servo_rate``, ``camera``
 (:class:`~.render.CameraConfig` fields), ``detector`` (:class:`~.devices.SimGroundTruthDetector`
 options), ``lost_frame_rate``, ``policy`` (``type: act`` with a ``checkpoint``, or ``type: demonstrator``),
 ``demonstrator`` (:class:`~harvest_bt.drivers.demonstrator.ScriptedDemonstrator` options), ``motion``
@@ -24,9 +24,11 @@ from harvest_bt.motion.kinematics import ArmKinematics
 from harvest_bt.runtime import Drivers
 
 from .devices import SimArm, SimCamera, SimClock, SimGripper, SimGroundTruthDetector, SimReferee
-from .layouts import GENERATOR_PARAMS, generate_layout, list_layouts, preset_variant
+from .generator import GENERATOR_PARAMS, generate_layout
+from .home import home_q
+from .presets import list_layouts, preset_variant
 from .render import CameraConfig, SimRenderer
-from .world import HOME_Q, SimWorld
+from .world import SimWorld
 
 # Over the bin: the home configuration turned to face −y (joint1 − π/2), reaching out over the bin's
 # centre 25 cm above its rim; the bin is reached and left by a joint-space move.
@@ -86,7 +88,7 @@ def _generator_params(params: Any) -> dict[str, Any]:
 
 def bin_configuration(kinematics: ArmKinematics, position) -> np.ndarray:
     """Joints putting the TCP at ``position`` over the bin, in the home posture turned to face −y."""
-    seed = np.asarray(HOME_Q, float).copy()
+    seed = np.array(home_q(), float)
     seed[0] -= np.pi / 2
     T = kinematics.fk(seed)
     T[:3, 3] = np.asarray(position, float)
@@ -127,7 +129,7 @@ def build(config: dict[str, Any], seed: int | None = None) -> Drivers:
     kinematics = ArmKinematics.from_urdf(arm_config.urdf, arm_config.arm_joints)
     motion = CartesianExecutor(kinematics, arm, gripper, ArmLimits.from_config(arm_config, kinematics),
                                named_poses={}, named_configurations={
-                                   "home": np.asarray(HOME_Q),
+                                   "home": np.asarray(home_q()),
                                    "bin": bin_configuration(kinematics, config.get("bin_position", BIN_DROP_POSITION))},
                                workspace=WORKSPACE, **config.get("motion", {}))
     policy = make_policy(dict(config.get("policy", {"type": "demonstrator"})), motion.control_rate, noise_seed + 3,

@@ -2,7 +2,7 @@
 
 :class:`SimRenderer` keeps one :class:`mujoco.Renderer` and renders the world's ``"wrist"`` camera in
 three passes over one scene update: colour, depth (MuJoCo's linearised z-buffer = distance along the
-optical axis, i.e. the planar depth of DESIGN §3) and segmentation (geom id per pixel, mapped to fruit
+optical axis, i.e. the planar depth of docs/design.md §3) and segmentation (geom id per pixel, mapped to fruit
 ids). The depth is then made to look like a RealSense D405's:
 
 - **range clipping**: no depth nearer than ``near`` (0.07 m, the D405's minimum) or beyond ``far``;
@@ -12,22 +12,23 @@ ids). The depth is then made to look like a RealSense D405's:
   ``edge_threshold`` between neighbours) get 0, as stereo matching fails on occlusion edges;
 - optional random ``dropout`` of isolated pixels.
 
-0 means "no depth" (DESIGN §3). The noise-free, clipped depth is kept as ``depth_true`` for ground
+0 means "no depth" (docs/design.md §3). The noise-free, clipped depth is kept as ``depth_true`` for ground
 truth. ``K`` is exact: the MuJoCo camera is built from the same intrinsics (see :mod:`.world`).
 
 Importing this module does not import MuJoCo (:class:`CameraConfig` is plain data, used by the layout
-generator too); :class:`SimRenderer` does.
+generator too); :class:`SimRenderer` does. It sets no environment: without a display, the process
+must set ``MUJOCO_GL=egl`` (or ``osmesa``) before MuJoCo is first imported, and :class:`SimRenderer`
+says so when neither is there.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import sys
 from dataclasses import dataclass
 
 import numpy as np
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported (lazily, by SimRenderer)
 
 
 @dataclass(frozen=True)
@@ -95,6 +96,7 @@ class SimRenderer:
     """
 
     def __init__(self, world, camera_config: CameraConfig | None = None):
+        _check_gl_backend()
         import mujoco
 
         self._mj = mujoco
@@ -193,3 +195,11 @@ class SimRenderer:
         # Noise must not push a pixel out of the camera's range either.
         depth[(depth < cfg.near) | (depth > cfg.far)] = 0.0
         return depth
+
+
+def _check_gl_backend() -> None:
+    """RuntimeError (one line) when nothing can give MuJoCo an OpenGL context: Linux, no
+    ``MUJOCO_GL`` and no X or Wayland display (MuJoCo would pick GLFW and fail deep inside)."""
+    if (sys.platform.startswith("linux") and not os.environ.get("MUJOCO_GL")
+            and not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY")):
+        raise RuntimeError("no display for MuJoCo rendering: set MUJOCO_GL=egl (or osmesa) before starting")

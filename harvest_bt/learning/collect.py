@@ -69,7 +69,7 @@ from typing import Any
 
 import numpy as np
 
-from harvest_bt.drivers.sim.layouts import MIXED_CANOPY, mixed_canopy_params
+from harvest_bt.drivers.sim.generator import MIXED_CANOPY, mixed_canopy_params
 
 from .features import DATASET_FEATURES, DEFAULT_IMAGE_SHAPE, FPS, REPO_ID, TASK, USE_VIDEOS, image_shape_of
 from .recorder import DemoRecorder

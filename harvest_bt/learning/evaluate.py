@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from harvest_bt.drivers.sim import layouts as sim_layouts
+from harvest_bt.drivers.sim import presets as sim_layouts
 from harvest_bt.metrics import PHI_BINS, summarise
 
 log = logging.getLogger("harvest_bt.evaluate")

@@ -34,7 +34,7 @@ import numpy as np
 import py_trees
 
 from harvest_bt import blackboard as bbk
-from harvest_bt.drivers.demonstrator import approach_frame
+from harvest_bt.method.approach import approach_frame
 from harvest_bt.method.state import ee_state, harvest_point_state
 from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
 

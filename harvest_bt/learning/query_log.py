@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from harvest_bt.drivers.demonstrator import approach_frame, grasp_orientation
+from harvest_bt.method.approach import approach_frame, grasp_orientation
 from harvest_bt.method.transforms import rotvec_to_matrix
 
 #: queries whose hand is this far in front of P̂ along the approach axis (m) enter the lateral gain

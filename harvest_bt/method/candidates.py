@@ -13,6 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from harvest_bt.method.occlusion import occlusion_index
+from harvest_bt.method.params import PERCEPTION
 from harvest_bt.method.perception import (
     backproject,
     filter_by_confidence,
@@ -47,13 +48,13 @@ def build_candidates(
     frame: RGBDFrame,
     detections: Sequence[Detection],
     T_BC: np.ndarray,
-    c_min: float = 0.5,
-    tau_z: float = 0.015,
-    window: int = 21,
-    lambda_d: float = 1.0,
-    lambda_z: float = 200.0,
-    delta: float = 0.01,
-    r: int = 3,
+    c_min: float = PERCEPTION.c_min,
+    tau_z: float = PERCEPTION.tau_z,
+    window: int = PERCEPTION.window,
+    lambda_d: float = PERCEPTION.lambda_d,
+    lambda_z: float = PERCEPTION.lambda_z,
+    delta: float = PERCEPTION.delta,
+    r: int = PERCEPTION.r,
     compute_occlusion: bool = True,
 ) -> list[Candidate]:
     """Eq. (4)–(7): confidence floor, median mask depth, harvest pixel u*, back-projection into the base

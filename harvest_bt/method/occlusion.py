@@ -10,6 +10,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from harvest_bt.method.params import PERCEPTION
 from harvest_bt.method.perception import mask_bbox, valid_depth
 
 
@@ -34,7 +35,7 @@ def occluder_set(
     other_masks: Sequence[np.ndarray],
     depth: np.ndarray,
     z_med: float,
-    delta: float = 0.01,
+    delta: float = PERCEPTION.delta,
 ) -> np.ndarray:
     """Ω_i of eq. (7): pixels of the other masks M_j plus pixels with valid depth D < z̃_i − δ, all
     outside M_i. Background farther than the fruit, and pixels without depth, are not occluders;
@@ -64,8 +65,8 @@ def occlusion_index(
     other_masks: Sequence[np.ndarray],
     depth: np.ndarray,
     z_med: float,
-    delta: float = 0.01,
-    r: int = 3,
+    delta: float = PERCEPTION.delta,
+    r: int = PERCEPTION.r,
 ) -> float:
     """Eq. (7): φ_i = |∂M_i ∩ N_r(Ω_i)| / |∂M_i| ∈ [0, 1]; 0.0 for an empty boundary.
 

@@ -1,7 +1,7 @@
 """Harvest-point extraction, paper §III-B: confidence floor (eq. 4), depth-checked pixel (eq. 5),
 back-projection into the base frame (eq. 6).
 
-Equation numbers follow DESIGN.md: eq. (4) = eq:detections, (5) = eq:pickpoint, (6) = eq:backproj.
+Equation numbers follow docs/design.md: eq. (4) = eq:detections, (5) = eq:pickpoint, (6) = eq:backproj.
 All functions work on whatever same-shaped arrays they are given, so a caller may pass crops of the
 frame (as :func:`harvest_bt.method.candidates.build_candidates` does) and get the same answer as on
 the full frame, in crop coordinates.
@@ -14,6 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
+from harvest_bt.method.params import PERCEPTION
 from harvest_bt.types import Detection
 
 
@@ -67,10 +68,10 @@ def select_harvest_pixel(
     mask: np.ndarray,
     u: np.ndarray,
     z_med: float,
-    tau_z: float = 0.015,
-    window: int = 21,
-    lambda_d: float = 1.0,
-    lambda_z: float = 200.0,
+    tau_z: float = PERCEPTION.tau_z,
+    window: int = PERCEPTION.window,
+    lambda_d: float = PERCEPTION.lambda_d,
+    lambda_z: float = PERCEPTION.lambda_z,
 ) -> np.ndarray | None:
     """The retained pixel u_i* of eq. (5), as an int array (col, row), or None if the fruit is dropped.
 

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from harvest_bt.method.params import PERSISTENCE
 from harvest_bt.types import Candidate, TargetEstimate
 
 
@@ -27,8 +28,8 @@ def associate(
     candidates: Sequence[Candidate],
     P_hat: np.ndarray,
     M_hat: np.ndarray,
-    tau_iou: float = 0.3,
-    tau_p: float = 0.03,
+    tau_iou: float = PERSISTENCE.tau_iou,
+    tau_p: float = PERSISTENCE.tau_p,
 ) -> int | None:
     """Eq. (10): index j of the candidate with IoU(M_j, M̂) > τ_iou and ‖P_j^B − P̂‖ < τ_p (strict,
     as in the paper), or None. Among several, the largest IoU wins, then the smaller distance, then the
@@ -62,7 +63,7 @@ def start_target(candidate: Candidate) -> TargetEstimate:
     )
 
 
-def update_on_match(est: TargetEstimate, candidate: Candidate, alpha: float = 0.5) -> TargetEstimate:
+def update_on_match(est: TargetEstimate, candidate: Candidate, alpha: float = PERSISTENCE.alpha) -> TargetEstimate:
     """Step 1: P̂ ← (1 − α)P̂ + α P_j^B, v ← 1, ĉ ← c_j, M̂ ← M_j, n_lost ← 0.
 
     ``source_id`` stays the one of the selected target (set by :func:`start_target`): it names the
@@ -80,7 +81,7 @@ def update_on_match(est: TargetEstimate, candidate: Candidate, alpha: float = 0.
     )
 
 
-def hold(est: TargetEstimate, gamma: float = 0.8) -> TargetEstimate:
+def hold(est: TargetEstimate, gamma: float = PERSISTENCE.gamma) -> TargetEstimate:
     """Step 2: keep P̂ and M̂, v ← 0, ĉ ← γ ĉ, n_lost ← n_lost + 1."""
     return TargetEstimate(
         P_hat=np.array(est.P_hat, dtype=float),
@@ -93,7 +94,7 @@ def hold(est: TargetEstimate, gamma: float = 0.8) -> TargetEstimate:
     )
 
 
-def should_abort(n_lost: int, T_max: int = 5) -> bool:
+def should_abort(n_lost: int, T_max: int = PERSISTENCE.T_max) -> bool:
     """Step 3: abort (retract, reschedule) once the miss has lasted more than T_max cycles."""
     return n_lost > T_max
 
@@ -101,11 +102,11 @@ def should_abort(n_lost: int, T_max: int = 5) -> bool:
 def track_step(
     est: TargetEstimate,
     candidates: Sequence[Candidate],
-    alpha: float = 0.5,
-    gamma: float = 0.8,
-    tau_iou: float = 0.3,
-    tau_p: float = 0.03,
-    T_max: int = 5,
+    alpha: float = PERSISTENCE.alpha,
+    gamma: float = PERSISTENCE.gamma,
+    tau_iou: float = PERSISTENCE.tau_iou,
+    tau_p: float = PERSISTENCE.tau_p,
+    T_max: int = PERSISTENCE.T_max,
     reference_mask: np.ndarray | None = None,
 ) -> tuple[TargetEstimate, int | None, bool]:
     """One cycle of Algorithm 1's inner loop: match-and-update (step 1) or hold (step 2), then the

@@ -6,31 +6,31 @@ from __future__ import annotations
 
 import numpy as np
 
+from harvest_bt.method.approach import approach_axis
+from harvest_bt.method.params import SCHEDULING
 from harvest_bt.types import Candidate
 
 
-def pregrasp_position(P: np.ndarray, standoff: float = 0.10) -> np.ndarray:
+def pregrasp_position(P: np.ndarray, standoff: float = SCHEDULING.standoff) -> np.ndarray:
     """The pre-grasp position of eq. (8)'s d̂: P moved back by ``standoff`` m toward the base z-axis.
 
     The paper does not define the pre-grasp pose; our convention is a horizontal, radial approach from
-    the base: dir = (P_x, P_y, 0)/‖(P_x, P_y)‖ and pre-grasp = P − standoff·dir, with dir = (1, 0, 0)
-    when P lies on the base z-axis.
+    the base (:func:`~harvest_bt.method.approach.approach_axis`): pre-grasp = P − standoff·axis(P).
     """
     P = np.asarray(P, dtype=float)
-    rho = float(np.hypot(P[0], P[1]))
-    direction = np.array([P[0] / rho, P[1] / rho, 0.0]) if rho >= 1e-9 else np.array([1.0, 0.0, 0.0])
-    return P - standoff * direction
+    return P - standoff * approach_axis(P)
 
 
 def normalised_travel(
-    p_ee: np.ndarray, P: np.ndarray, standoff: float = 0.10, workspace_diameter: float = 1.6
+    p_ee: np.ndarray, P: np.ndarray, standoff: float = SCHEDULING.standoff,
+    workspace_diameter: float = SCHEDULING.workspace_diameter,
 ) -> float:
     """d̂_i of eq. (8): straight-line ‖pre-grasp(P_i) − p_ee‖ divided by the workspace diameter."""
     gap = pregrasp_position(P, standoff) - np.asarray(p_ee, dtype=float)
     return float(np.linalg.norm(gap)) / workspace_diameter
 
 
-def priority(phi: float, d_hat: float, w_o: float = 1.0, w_d: float = 0.5) -> float:
+def priority(phi: float, d_hat: float, w_o: float = SCHEDULING.w_o, w_d: float = SCHEDULING.w_d) -> float:
     """Eq. (8): J = w_o (1 − φ) − w_d d̂ (least occluded first, then nearest)."""
     return w_o * (1.0 - phi) - w_d * d_hat
 
@@ -38,10 +38,10 @@ def priority(phi: float, d_hat: float, w_o: float = 1.0, w_d: float = 0.5) -> fl
 def rank_candidates(
     candidates: list[Candidate],
     p_ee: np.ndarray,
-    w_o: float = 1.0,
-    w_d: float = 0.5,
-    standoff: float = 0.10,
-    workspace_diameter: float = 1.6,
+    w_o: float = SCHEDULING.w_o,
+    w_d: float = SCHEDULING.w_d,
+    standoff: float = SCHEDULING.standoff,
+    workspace_diameter: float = SCHEDULING.workspace_diameter,
 ) -> list[Candidate]:
     """Eq. (8) over the candidate set: fill each candidate's ``priority`` with J(i) (in place) and return
     them sorted by descending J; the first is i*. The sort is stable, so ties keep the input order.

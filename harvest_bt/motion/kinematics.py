@@ -1,14 +1,16 @@
-"""Forward kinematics, Jacobian and IK of the arm, from its URDF through Pinocchio (DESIGN §3, eq. 6).
+"""Forward kinematics, Jacobian and IK of the arm, from its URDF through Pinocchio (docs/design.md §3, eq. 6).
 
 The URDF also carries the gripper fingers; they do not move the TCP or the camera, so the model is
 reduced to the arm joints (fingers locked at their neutral position). One :class:`pinocchio.Data` is
 allocated per instance and reused by every call, which keeps a warm-started IK in the tens of µs —
-and makes an instance not thread-safe (give each thread its own).
+and makes an instance not thread-safe (give each thread its own). :func:`gripper_joints` reads
+the gripper's joints from the same URDF (for the simulated canopy's finger drive).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -45,6 +47,7 @@ class ArmKinematics:
                 raise ValueError(f"the URDF has no frame {frame!r}")
         self.model = model
         self.data = model.createData()
+        self.tcp_frame, self.camera_frame = tcp_frame, camera_frame
         self.joint_names: list[str] = list(model.names)[1:]
         self.nq: int = model.nq
         self.lower: np.ndarray = model.lowerPositionLimit.copy()
@@ -166,3 +169,33 @@ class ArmKinematics:
             np.minimum(q, self.upper, out=q)
         return IKResult(q=q, success=pos_err <= tol_pos and rot_err <= tol_rot, pos_error=pos_err,
                         rot_error=rot_err, iterations=it)
+
+
+@dataclass(frozen=True)
+class GripperJoints:
+    """The gripper joint of a URDF: its velocity limit (m/s or rad/s) and the joints that ``<mimic>``
+    it, {name: (multiplier, offset)} (q = offset + multiplier · q_gripper)."""
+
+    joint: str
+    velocity_limit: float
+    mimics: Mapping[str, tuple[float, float]]
+
+
+def gripper_joints(urdf_path: str | Path, gripper_joint: str) -> GripperJoints:
+    """Read :class:`GripperJoints` from the URDF through Pinocchio (``mimic`` parsing on).
+
+    ValueError when the URDF has no such joint or gives it no positive velocity limit.
+    """
+    model = pin.buildModelFromUrdf(str(urdf_path), mimic=True)
+    if not model.existJointName(gripper_joint):
+        raise ValueError(f"{urdf_path}: no joint {gripper_joint!r} (has {list(model.names)[1:]})")
+    jid = model.getJointId(gripper_joint)
+    vmax = float(model.velocityLimit[model.joints[jid].idx_v])
+    if not (math.isfinite(vmax) and vmax > 0):
+        raise ValueError(f"{urdf_path}: joint {gripper_joint!r} has no positive velocity limit (got {vmax})")
+    mimics = {}
+    for mimicking, mimicked in zip(model.mimicking_joints, model.mimicked_joints):
+        if mimicked == jid:
+            joint = model.joints[mimicking].extract()
+            mimics[model.names[mimicking]] = (float(joint.scaling), float(joint.offset))
+    return GripperJoints(joint=gripper_joint, velocity_limit=vmax, mimics=mimics)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from harvest_bt.drivers.profiles import load_profile
-from harvest_bt.drivers.sim.layouts import mixed_canopy_params
+from harvest_bt.drivers.sim.generator import mixed_canopy_params
 from harvest_bt.learning.collect import (CHECKPOINT_FILE, LOG_FILE, PRESET_SEEDS, CollectReport, collect,
                                          episode_seed)
 from harvest_bt.learning.features import (ACTION_KEY, ACTION_NAMES, DATASET_FEATURES, ENV_KEY, ENV_NAMES, FPS,

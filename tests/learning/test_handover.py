@@ -247,7 +247,8 @@ def test_the_offset_is_across_the_approach_axis_sideways_at_zero_and_up_at_a_qua
 
 
 def test_the_offset_demonstrator_comes_in_parallel_to_the_line_where_the_demonstrator_converges_on_it():
-    from harvest_bt.drivers.demonstrator import ScriptedDemonstrator, grasp_orientation
+    from harvest_bt.drivers.demonstrator import ScriptedDemonstrator
+    from harvest_bt.method.approach import grasp_orientation
     from harvest_bt.method.state import ee_state, harvest_point_state
 
     P = np.array([0.6, 0.0, 0.5])
@@ -269,7 +270,7 @@ def test_the_offset_demonstrator_comes_in_parallel_to_the_line_where_the_demonst
 def test_collect_with_an_offset_keeps_the_correction_back_onto_the_line(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from harvest_bt.drivers.demonstrator import approach_axis
+    from harvest_bt.method.approach import approach_axis
     from harvest_bt.learning.features import REPO_ID
 
     out = tmp_path / "offset"

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from harvest_bt.learning.query_log import ComparedPolicy, approach_frame, lateral_gain, query_record, turn_taken
-from harvest_bt.drivers.demonstrator import grasp_orientation
+from harvest_bt.method.approach import grasp_orientation
 from harvest_bt.method.state import harvest_point_state
 from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
 

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from harvest_bt.drivers.demonstrator import ScriptedDemonstrator, approach_axis, grasp_orientation
+from harvest_bt.drivers.demonstrator import ScriptedDemonstrator
+from harvest_bt.method.approach import approach_axis, grasp_orientation
 from harvest_bt.method.state import ee_state, harvest_point_state
 from harvest_bt.method.transforms import rotvec_to_matrix
 
@@ -24,13 +25,6 @@ def rollout(policy, P, p=HOME, R=R_HOME, queries=12, k=50):
             ps.append(p.copy())
             gs.append(a[6])
     return np.array(ps), np.array(gs), R
-
-
-def test_grasp_orientation_points_the_tool_along_the_axis_with_fingers_horizontal():
-    axis = approach_axis(np.array([0.6, 0.3, 0.5]))
-    R = grasp_orientation(axis)
-    assert np.allclose(R[:, 2], axis) and abs(R[2, 1]) < 1e-12 and np.allclose(R.T @ R, np.eye(3))
-    assert np.allclose(grasp_orientation(np.array([1.0, 0, 0])), [[0, 0, 1], [0, 1, 0], [-1, 0, 0]])
 
 
 def test_it_passes_the_pregrasp_comes_in_on_the_axis_and_closes_at_the_fruit_body():

@@ -2,12 +2,9 @@
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 
-os.environ.setdefault("MUJOCO_GL", "egl")
 pytest.importorskip("mujoco")
 
 from harvest_bt.drivers.sim.groundtruth import (  # noqa: E402
@@ -16,9 +13,10 @@ from harvest_bt.drivers.sim.groundtruth import (  # noqa: E402
     project_points,
     projected_disc,
 )
-from harvest_bt.drivers.sim.layouts import preset  # noqa: E402
+from harvest_bt.drivers.sim.home import home_q  # noqa: E402
+from harvest_bt.drivers.sim.presets import preset  # noqa: E402
 from harvest_bt.drivers.sim.render import CameraConfig, SimRenderer  # noqa: E402
-from harvest_bt.drivers.sim.world import HOME_Q, SimWorld  # noqa: E402
+from harvest_bt.drivers.sim.world import SimWorld  # noqa: E402
 from harvest_bt.types import RGBDFrame  # noqa: E402
 
 
@@ -192,4 +190,4 @@ def test_custom_intrinsics_are_honoured():
         disc = projected_disc((world.fruit_centre(i) - t) @ R, world.fruit_radius(i), out.K, mask.shape)
         ious.append(np.count_nonzero(disc & mask) / np.count_nonzero(disc | mask))
     assert max(ious) > 0.93
-    assert np.allclose(HOME_Q, world.arm_q())
+    assert np.allclose(home_q(), world.arm_q())

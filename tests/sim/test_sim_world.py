@@ -3,25 +3,20 @@
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 import pytest
 
-os.environ.setdefault("MUJOCO_GL", "egl")
 mujoco = pytest.importorskip("mujoco")
 
-from harvest_bt.drivers.sim.layouts import (  # noqa: E402
-    approach_rotation,
-    arm_fk,
-    arm_geometry,
-    arm_ik,
-    harvest_direction,
-    harvest_point,
-    preset,
-)
-from harvest_bt.drivers.sim.world import HOME_Q, SimWorld  # noqa: E402
-from harvest_bt.drivers.sim.layouts import HOME_TCP_POSITION  # noqa: E402
+from harvest_bt.drivers.sim.groundtruth import annotated_harvest_point  # noqa: E402
+from harvest_bt.drivers.sim.home import HOME_TCP_POSITION, home_q  # noqa: E402
+from harvest_bt.drivers.sim.presets import PRESETS, preset  # noqa: E402
+from harvest_bt.drivers.sim.world import SimWorld  # noqa: E402
+from harvest_bt.method.approach import approach_axis, grasp_orientation  # noqa: E402
+from harvest_bt.motion.closed_form import arm_fk, arm_geometry, arm_ik  # noqa: E402
+
+HOME_Q = home_q()
 
 
 @pytest.fixture(scope="module")
@@ -122,7 +117,7 @@ def test_fruits_hang_still_when_nothing_touches_them(w):
 def test_magnet_holds_below_its_pull_force_and_breaks_above(w, fraction, holds):
     fruit = w.layout.fruits[0]
     b = w.fruit_body_id(fruit.id)
-    pull = harvest_direction(fruit.centre)  # towards the robot, horizontally
+    pull = -approach_axis(fruit.centre)  # towards the robot, horizontally
     w.data.xfrc_applied[b, :3] = fraction * fruit.pull_force * pull
     w.step(250)  # 0.5 s
     s = w.fruit_state(fruit.id)
@@ -224,9 +219,9 @@ def _move(world, q, p0, p1, R, speed=0.1, rate=125.0):
 def test_grasp_pull_off_and_release_into_the_bin(w):
     fruit = w.layout.fruits[0]
     c = np.asarray(fruit.centre)
-    u = -harvest_direction(c)
-    R = approach_rotation(u)
-    hp = harvest_point(c, fruit.radius, fruit.stem_anchor)
+    u = approach_axis(c)
+    R = grasp_orientation(u)
+    hp = annotated_harvest_point(c, fruit.radius, fruit.stem_anchor)
     q = arm_ik(hp - 0.15 * u, R, q_ref=HOME_Q)
     w.set_arm_q(q)
     q = _move(w, q, hp - 0.15 * u, c, R)
@@ -243,7 +238,7 @@ def test_grasp_pull_off_and_release_into_the_bin(w):
     assert not s.attached and s.detached_at is not None
     assert s.touching_fingers
     assert np.linalg.norm(s.centre - w.tcp_pose()[:3, 3]) < 0.01  # still in the gripper
-    q_bin = arm_ik(np.array([0.0, -0.45, 0.55]), approach_rotation([0.0, -1.0, 0.0]), q_ref=q)
+    q_bin = arm_ik(np.array([0.0, -0.45, 0.55]), grasp_orientation(np.array([0.0, -1.0, 0.0])), q_ref=q)
     for k in range(1, 201):
         w.set_arm_targets(q + (q_bin - q) * k / 200)
         w.step(4)
@@ -258,8 +253,8 @@ def test_grasp_pull_off_and_release_into_the_bin(w):
 def test_pushing_into_a_fruit_knocks_it_off(w):
     fruit = w.layout.fruits[0]
     c = np.asarray(fruit.centre)
-    u = -harvest_direction(c)
-    R = approach_rotation(u)
+    u = approach_axis(c)
+    R = grasp_orientation(u)
     start = c - 0.15 * u
     q = arm_ik(start, R, q_ref=HOME_Q)
     w.set_arm_q(q)
@@ -302,7 +297,6 @@ def test_a_naive_straight_approach_harvests_most_preset_fruits():
     """Each of the 25 preset fruits from a fresh reset: straight in from 15 cm, close, pull back.
     Leaf-occluded fruits are sometimes knocked off by a leaf pressed onto them (the paper's failure
     mode (b)); the free ones always come off in the gripper."""
-    from harvest_bt.drivers.sim.layouts import PRESETS
 
     results = []
     for name in PRESETS:
@@ -310,9 +304,9 @@ def test_a_naive_straight_approach_harvests_most_preset_fruits():
         for f in world.layout.fruits:
             world.reset()
             c = np.asarray(f.centre)
-            u = -harvest_direction(c)
-            R = approach_rotation(u)
-            hp = harvest_point(c, f.radius, f.stem_anchor)
+            u = approach_axis(c)
+            R = grasp_orientation(u)
+            hp = annotated_harvest_point(c, f.radius, f.stem_anchor)
             q = arm_ik(hp - 0.15 * u, R, q_ref=HOME_Q)
             world.set_arm_q(q)
             q = _move(world, q, hp - 0.15 * u, c, R)
@@ -390,7 +384,6 @@ def test_referee_names_a_fruit_held_and_lost_on_the_way_dropped_not_empty():
 
 
 def test_referee_says_where_the_hand_was_when_the_target_was_knocked_off():
-    from harvest_bt.drivers.demonstrator import grasp_orientation
     from harvest_bt.drivers.sim.devices import SimReferee
     from harvest_bt.method.transforms import rotvec_to_matrix
 
