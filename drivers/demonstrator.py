@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from harvest_bt.method.approach import approach_axis, grasp_orientation
+from harvest_bt.method.params import SCHEDULING
 from harvest_bt.method.scheduling import pregrasp_position
 from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
 
@@ -26,9 +27,9 @@ class ScriptedDemonstrator:
     ``speed`` (m/s) and ``rot_speed`` (rad/s) bound the motion per action at ``control_rate``;
     within ``slow_zone`` (m) of the grasp point it comes in at ``final_speed``, as a person does when
     the fingers reach the leaves around the fruit (a fast hand pushes leaves into the fruit);
-    ``standoff`` is the pre-grasp distance before the harvest point; ``grasp_depth`` how far past the
-    harvest point (into the fruit body, along the axis) the TCP goes before closing, about the fruit
-    radius; ``align_tolerance`` the lateral error under which the gripper comes in; ``noise`` the
+    ``standoff`` is the pre-grasp distance before the harvest point (default: eq. 8's);
+    ``grasp_depth`` how far past the harvest point (into the fruit body, along the axis) the TCP goes
+    before closing, about the fruit radius; ``align_tolerance`` the lateral error under which the gripper comes in; ``noise`` the
     standard deviation of a per-action displacement error (m), as a hand would make. Within
     ``turn_zone`` (m) of the grasp point the hand keeps its orientation: a person lines the hand up on
     the way in and does not twist it among the leaves, where the turning fingers push the fruit off
@@ -40,7 +41,7 @@ class ScriptedDemonstrator:
 
     def __init__(self, chunk_size: int = 100, control_rate: float = 12.0, speed: float = 0.08,
                  rot_speed: float = 0.8, final_speed: float = 0.03, slow_zone: float = 0.08,
-                 standoff: float = 0.10, grasp_depth: float = 0.035,
+                 standoff: float = SCHEDULING.standoff, grasp_depth: float = 0.035,
                  align_tolerance: float = 0.01, close_tolerance: float = 0.006, noise: float = 0.0,
                  turn_zone: float = 0.0, seed: int | None = None) -> None:
         self.chunk_size, self.control_rate = chunk_size, control_rate

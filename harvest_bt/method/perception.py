@@ -24,7 +24,7 @@ def filter_by_confidence(detections: Sequence[Detection], c_min: float) -> list[
 
 
 def valid_depth(depth: np.ndarray) -> np.ndarray:
-    """Bool mask of pixels with usable depth: finite and > 0 (0/NaN = no depth, DESIGN §3)."""
+    """Bool mask of pixels with usable depth: finite and > 0 (0/NaN = no depth, docs/design.md §3)."""
     with np.errstate(invalid="ignore"):
         return np.isfinite(depth) & (depth > 0)
 

@@ -7,12 +7,12 @@ assumes. :func:`arm_fk` equals Pinocchio's FK to ~1e-15 and every :func:`arm_ik_
 reproduces the pose (tests/motion/test_motion_closed_form.py).
 
 Why a closed form beside Pinocchio's numerical IK: speed and completeness where many poses are
-checked. The layout generator tests reach at three poses of every fruit it tries (thousands per
-layout), and the home configuration is solved from its tcp pose without a seed. One
-:func:`arm_ik` costs about 35 µs against about 150 µs for :meth:`ArmKinematics.ik` from the home
-configuration (median over 2000 reachable canopy poses, one core; see the test module), and it
-returns every branch (elbow up/down × wrist flip) deterministically, where the numerical IK returns
-the one its seed converges to.
+checked. The layout generator tests reach at three poses of every fruit it tries (hundreds to
+thousands per layout), and the home configuration is solved from its tcp pose without a seed. One
+:func:`arm_ik` took 80 µs against 255 µs for :meth:`ArmKinematics.ik` from the home configuration
+(medians over 2000 reachable canopy poses with the grasp orientation, one core of the 2-core
+development machine), and it returns every branch (elbow up/down × wrist flip) deterministically,
+with the limits shrunk by a margin, where the numerical IK returns the one its seed converges to.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Arm config loading, and Pinocchio FK / Jacobian / IK of harvest_arm against hand-computed values."""
+"""Arm config loading, Pinocchio FK / Jacobian / IK of harvest_arm against hand-computed values, the gripper joints."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 
 from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
 from harvest_bt.motion.config import ArmLimits, load_arm_config
-from harvest_bt.motion.kinematics import ArmKinematics
+from harvest_bt.motion.kinematics import ArmKinematics, gripper_joints
 
 
 def Rz(a: float) -> np.ndarray:
@@ -189,3 +189,17 @@ def test_ik_never_leaves_joint_limits(kin):
             result = kin.ik(goal, seed)
             assert np.all(result.q >= kin.lower) and np.all(result.q <= kin.upper)
             assert result.success == (result.pos_error <= 1e-4 and result.rot_error <= 1e-3)
+
+
+def test_the_shipped_arm_lives_in_the_core_and_names_its_urdf(config):
+    assert config.path.parent.name == "harvest_arm" and config.path.parent.parent.name == "arms"
+    assert config.urdf.parent == config.path.parent
+
+
+def test_gripper_joints_come_from_the_urdf(config):
+    # harvest_arm.urdf: finger_left_joint velocity 0.1 m/s; finger_right_joint mimics it 1:1, offset 0
+    gripper = gripper_joints(config.urdf, config.gripper_joint)
+    assert gripper.joint == "finger_left_joint" and gripper.velocity_limit == pytest.approx(0.1)
+    assert dict(gripper.mimics) == {"finger_right_joint": (1.0, 0.0)}
+    with pytest.raises(ValueError, match="no joint 'thumb'"):
+        gripper_joints(config.urdf, "thumb")
