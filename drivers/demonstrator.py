@@ -1,4 +1,4 @@
-"""The scripted demonstrator: a chunk policy that plays the teleoperator (DESIGN §6, §8).
+"""The scripted demonstrator: a chunk policy that plays the teleoperator (docs/design.md §6, §8).
 
 From the harvest-point state e_t and the end-effector state x_t it does what a person with a leader
 arm does: line the gripper up with the fruit on the approach axis (pre-grasp, fingers horizontal),
@@ -6,42 +6,19 @@ come in along that axis until the fingers enclose the fruit body, and close. It 
 same Policy interface as ACT, so it drives the same tree, records the demonstrations ACT learns
 from, and runs `harvest-bt run harvest` until a learned policy exists.
 
-The approach axis is the horizontal radial direction from the base to P̂, the same convention as
-the pre-grasp pose of the scheduler (eq. 8). Like a person it trusts the last known P̂ while the
-target is held (v = 0). Noise and speed are configurable; a seed makes it reproducible.
+The approach axis and the grasp orientation are :mod:`harvest_bt.method.approach`'s, the
+convention of the scheduler's pre-grasp pose (eq. 8). Like a person it trusts the last known P̂
+while the target is held (v = 0). Noise and speed are configurable; a seed makes it reproducible.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from harvest_bt.method.approach import approach_axis, grasp_orientation
+from harvest_bt.method.params import SCHEDULING
 from harvest_bt.method.scheduling import pregrasp_position
 from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
-
-DOWN = np.array([0.0, 0.0, -1.0])
-
-
-def approach_axis(P: np.ndarray) -> np.ndarray:
-    """Unit horizontal direction from the base z axis to P (x_B when P is on the axis)."""
-    radial = np.array([P[0], P[1], 0.0])
-    n = np.linalg.norm(radial)
-    return radial / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
-
-
-def approach_frame(P: np.ndarray) -> np.ndarray:
-    """Rows: the approach axis at P, the sideways direction z × axis, and up (axis × side)."""
-    axis = approach_axis(np.asarray(P, dtype=float))
-    side = np.cross([0.0, 0.0, 1.0], axis)
-    return np.stack([axis, side, np.cross(axis, side)])
-
-
-def grasp_orientation(axis: np.ndarray) -> np.ndarray:
-    """R_BE with the tool z along ``axis`` and x down, so the fingers (±y_E) open horizontally and the
-    wrist camera (mounted on the −x_E side of the hand) looks from above the gripper, image upright."""
-    z = axis / np.linalg.norm(axis)
-    x = DOWN - z * (DOWN @ z)
-    x /= np.linalg.norm(x)
-    return np.column_stack([x, np.cross(z, x), z])
 
 
 class ScriptedDemonstrator:
@@ -50,9 +27,9 @@ class ScriptedDemonstrator:
     ``speed`` (m/s) and ``rot_speed`` (rad/s) bound the motion per action at ``control_rate``;
     within ``slow_zone`` (m) of the grasp point it comes in at ``final_speed``, as a person does when
     the fingers reach the leaves around the fruit (a fast hand pushes leaves into the fruit);
-    ``standoff`` is the pre-grasp distance before the harvest point; ``grasp_depth`` how far past the
-    harvest point (into the fruit body, along the axis) the TCP goes before closing, about the fruit
-    radius; ``align_tolerance`` the lateral error under which the gripper comes in; ``noise`` the
+    ``standoff`` is the pre-grasp distance before the harvest point (default: eq. 8's);
+    ``grasp_depth`` how far past the harvest point (into the fruit body, along the axis) the TCP goes
+    before closing, about the fruit radius; ``align_tolerance`` the lateral error under which the gripper comes in; ``noise`` the
     standard deviation of a per-action displacement error (m), as a hand would make. Within
     ``turn_zone`` (m) of the grasp point the hand keeps its orientation: a person lines the hand up on
     the way in and does not twist it among the leaves, where the turning fingers push the fruit off
@@ -64,7 +41,7 @@ class ScriptedDemonstrator:
 
     def __init__(self, chunk_size: int = 100, control_rate: float = 12.0, speed: float = 0.08,
                  rot_speed: float = 0.8, final_speed: float = 0.03, slow_zone: float = 0.08,
-                 standoff: float = 0.10, grasp_depth: float = 0.035,
+                 standoff: float = SCHEDULING.standoff, grasp_depth: float = 0.035,
                  align_tolerance: float = 0.01, close_tolerance: float = 0.006, noise: float = 0.0,
                  turn_zone: float = 0.0, seed: int | None = None) -> None:
         self.chunk_size, self.control_rate = chunk_size, control_rate
