@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from harvest_bt import blackboard as bbk
+from harvest_bt.method.params import SCHEDULING
 from harvest_bt.method.persistence import start_target
 from harvest_bt.method.scheduling import rank_candidates
 from harvest_bt.tree.registry import register_leaf
@@ -16,8 +17,8 @@ from .common import Status
 from .params import STANDOFF, WORKSPACE_DIAMETER
 
 RANKING_PARAMS = {
-    "w_o": ParamInfo(float, required=False, default_value=1.0, minimum=0.0, description="occlusion weight w_o of eq. (8)"),
-    "w_d": ParamInfo(float, required=False, default_value=0.5, minimum=0.0, description="travel weight w_d of eq. (8)"),
+    "w_o": ParamInfo(float, required=False, default_value=SCHEDULING.w_o, minimum=0.0, description="occlusion weight w_o of eq. (8)"),
+    "w_d": ParamInfo(float, required=False, default_value=SCHEDULING.w_d, minimum=0.0, description="travel weight w_d of eq. (8)"),
     "standoff": STANDOFF,
     "workspace_diameter": WORKSPACE_DIAMETER,
 }

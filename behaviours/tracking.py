@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from harvest_bt import blackboard as bbk
+from harvest_bt.method.params import PERSISTENCE
 from harvest_bt.method.mask_transfer import transfer_mask
 from harvest_bt.method.persistence import track_step, update_on_match
 from harvest_bt.tree.registry import register_leaf
@@ -23,14 +24,14 @@ class TrackTarget(HarvestBehaviour):
     mask test of eq. (10) uses M̂ carried into the current view by the known camera motion."""
 
     PARAMS = {
-        "alpha": ParamInfo(float, required=False, default_value=0.5, minimum=0.0, maximum=1.0,
+        "alpha": ParamInfo(float, required=False, default_value=PERSISTENCE.alpha, minimum=0.0, maximum=1.0,
                            description="blend factor α of step 1"),
-        "gamma": ParamInfo(float, required=False, default_value=0.8, minimum=0.0, maximum=1.0,
+        "gamma": ParamInfo(float, required=False, default_value=PERSISTENCE.gamma, minimum=0.0, maximum=1.0,
                            description="confidence decay γ of step 2"),
-        "tau_iou": ParamInfo(float, required=False, default_value=0.3, minimum=0.0, maximum=1.0,
+        "tau_iou": ParamInfo(float, required=False, default_value=PERSISTENCE.tau_iou, minimum=0.0, maximum=1.0,
                              description="mask overlap threshold τ_iou of eq. (10)"),
         "tau_p": TAU_P,
-        "T_max": ParamInfo(int, required=False, default_value=5, minimum=0,
+        "T_max": ParamInfo(int, required=False, default_value=PERSISTENCE.T_max, minimum=0,
                            description="misses tolerated before the attempt is aborted (cycles)"),
         "compensate_motion": ParamInfo(bool, required=False, default_value=True,
                                        description="carry M̂ into the current view with the camera motion before eq. (10)"),

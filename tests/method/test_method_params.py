@@ -36,3 +36,13 @@ def test_the_candidate_leaf_takes_its_defaults_from_the_owner():
 
     defaults = {name: info.default_value for name, info in BuildCandidates.PARAMS.items()}
     assert defaults == {f.name: getattr(PERCEPTION, f.name) for f in fields(PERCEPTION)}
+
+
+def test_the_scheduling_and_tracking_leaves_take_their_defaults_from_the_owners():
+    from harvest_bt.behaviours.scheduling import Schedule
+    from harvest_bt.behaviours.tracking import TrackTarget
+
+    for leaf, owner in ((Schedule, SCHEDULING), (TrackTarget, PERSISTENCE)):
+        defaults = {name: info.default_value for name, info in leaf.PARAMS.items()}
+        owned = {f.name: getattr(owner, f.name) for f in fields(owner)}
+        assert {k: defaults[k] for k in owned} == owned, leaf.__name__
