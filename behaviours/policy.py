@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from harvest_bt import blackboard as bbk
-from harvest_bt.learning.features import mask_image
+from harvest_bt.policy.features import mask_image
 from harvest_bt.method.state import ee_state, harvest_point_state
 from harvest_bt.tree.registry import register_leaf
 from harvest_bt.tree.spec import HarvestBehaviour, ParamInfo

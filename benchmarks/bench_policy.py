@@ -1,11 +1,11 @@
 """Policy costs on the CPU: ACT inference per chunk at the deployed resolution, training throughput,
 and (optionally) one full evaluation's wall time (issue 4's benchmark).
 
-- inference: :class:`~harvest_bt.learning.policies.LeRobotPolicy` on a full-resolution 480×640 wrist
+- inference: :class:`~harvest_bt.policy.lerobot.LeRobotPolicy` on a full-resolution 480×640 wrist
   frame (downscale to the checkpoint's input, processors, ``predict_action_chunk`` of the whole
   100×7 chunk), median and 90th percentile over ``--queries`` queries after 3 warm-up queries; the
   shipped checkpoint unless ``--checkpoint`` says otherwise;
-- training: ``--train-steps`` steps of :func:`harvest_bt.learning.act.train` for ``--method`` on a
+- training: ``--train-steps`` steps of :func:`harvest_bt.learning.training.train.train` for ``--method`` on a
   dataset (``--dataset``, a ``harvest-bt collect`` folder; without one, 2 demonstrations are
   collected into a temporary folder first), batch 8, the default model: steps/s over the steps after
   the first 5 (data loading included, checkpoint writing excluded);
@@ -31,7 +31,7 @@ import numpy as np  # noqa: E402
 
 
 def bench_inference(checkpoint: str, queries: int) -> None:
-    from harvest_bt.learning.policies import LeRobotPolicy
+    from harvest_bt.policy.lerobot import LeRobotPolicy
 
     policy = LeRobotPolicy.from_checkpoint(checkpoint)
     rng = np.random.default_rng(0)
@@ -53,15 +53,16 @@ def bench_inference(checkpoint: str, queries: int) -> None:
 
 
 def bench_training(dataset: str | None, method: str, steps: int) -> None:
-    from harvest_bt.learning import act, features
-    from harvest_bt.learning.collect import collect
+    from harvest_bt.learning.collection.collect import collect
+    from harvest_bt.learning.collection.schema import REPO_ID
+    from harvest_bt.learning.training.train import train
 
     with tempfile.TemporaryDirectory() as tmp:
         if dataset is None:
             dataset = str(Path(tmp) / "demos")
             print("collecting 2 demonstrations for the training benchmark…")
             collect(Path(dataset), 2, seed=0, progress=False)
-        report = act.train(Path(dataset), features.REPO_ID, Path(tmp) / "train", method=method, steps=steps,
+        report = train(Path(dataset), REPO_ID, Path(tmp) / "train", method=method, steps=steps,
                            batch_size=8, save_every=10 * steps, log_every=1, progress=False)
     timed = np.diff([rec["elapsed_s"] for rec in report.history][5:])
     print(f"training ({method}, batch 8, torch threads {_threads()}): {1.0 / float(np.median(timed)):.2f} steps/s "
@@ -69,7 +70,7 @@ def bench_training(dataset: str | None, method: str, steps: int) -> None:
 
 
 def bench_eval(checkpoint: str) -> None:
-    from harvest_bt.learning.evaluate import evaluate
+    from harvest_bt.learning.evaluation.evaluate import evaluate
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()

@@ -1,4 +1,4 @@
-"""The scripted demonstrator: a chunk policy that plays the teleoperator (DESIGN §6, §8).
+"""The scripted demonstrator: a chunk policy that plays the teleoperator (docs/design.md §6, §8).
 
 From the harvest-point state e_t and the end-effector state x_t it does what a person with a leader
 arm does: line the gripper up with the fruit on the approach axis (pre-grasp, fingers horizontal),
@@ -57,7 +57,7 @@ class ScriptedDemonstrator:
     ``turn_zone`` (m) of the grasp point the hand keeps its orientation: a person lines the hand up on
     the way in and does not twist it among the leaves, where the turning fingers push the fruit off
     its stem (what knocked it off when the demonstrator took over from a learned policy that had come
-    in with its hand 10–20° off, :mod:`harvest_bt.learning.handover`); 0 turns it anywhere.
+    in with its hand 10–20° off, :mod:`harvest_bt.learning.collection.handover`); 0 turns it anywhere.
     """
 
     name = "scripted-demonstrator"

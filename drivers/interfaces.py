@@ -1,8 +1,8 @@
-"""Driver interfaces (DESIGN §6): what leaves may ask of the hardware or the simulator.
+"""Driver interfaces (docs/design.md §6): what leaves may ask of the hardware or the simulator.
 
 Leaves depend on these protocols only; concrete backends (mock now; MuJoCo, RealSense, Mask R-CNN
 and LeRobot later) are chosen by a driver profile and injected at ``tree.setup(drivers=...)``.
-All poses are 4×4 homogeneous transforms in the base frame B, SI units (DESIGN §3).
+All poses are 4×4 homogeneous transforms in the base frame B, SI units (docs/design.md §3).
 """
 
 from __future__ import annotations
@@ -80,12 +80,12 @@ class Detector(Protocol):
 
 @runtime_checkable
 class Policy(Protocol):
-    """A chunking policy: (RGB, x_t (7), e_t (8)) → H×7 actions (DESIGN §3).
+    """A chunking policy: (RGB, x_t (7), e_t (8)) → H×7 actions (docs/design.md §3).
 
     A policy that also looks at the fruit masks (the ACT + masks baseline) says so with a true
     ``uses_masks`` attribute; QueryPolicy then calls ``predict(rgb, x_t, e_t, masks=IMAGE)`` with the
     union of the current frame's detected masks as a uint8 H×W×3 image (255 on a fruit,
-    ``harvest_bt.learning.features.mask_image``). Policies without the attribute never get ``masks``.
+    ``harvest_bt.policy.features.mask_image``). Policies without the attribute never get ``masks``.
     """
 
     name: str
@@ -120,7 +120,7 @@ class Motion(Protocol):
     """End-effector motion: ACT actions and point-to-point moves through IK (+ smoothing) to the arm.
 
     ``execute_action`` applies one action of a chunk over one control period (1/f s): target pose =
-    current pose ⊕ action (DESIGN §3), gripper set to the action's opening. ``start_move``/``step``
+    current pose ⊕ action (docs/design.md §3), gripper set to the action's opening. ``start_move``/``step``
     run a move to a pose over several control periods, along a straight line (``path="line"``:
     retract, back off) or in joint space (``path="joint"``: home, the bin). ``hold`` keeps the arm where it is for one
     control period (time passes: the gripper can open, a fruit can fall). ``stop`` brings the arm

@@ -184,7 +184,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_collect(args: argparse.Namespace) -> int:
-    from harvest_bt.learning.collect import collect
+    from harvest_bt.learning.collection.collect import collect
 
     options = {"overwrite": args.overwrite, "masks": not args.no_masks, "profile": args.profile,
                "layouts": args.layouts, "attempts": args.attempts}
@@ -223,7 +223,7 @@ def _value_range(text: str, cast: type, error: str) -> tuple:
 
 
 def cmd_merge_datasets(args: argparse.Namespace) -> int:
-    from harvest_bt.learning.merge import merge_datasets
+    from harvest_bt.learning.collection.merge import merge_datasets
 
     try:
         report = merge_datasets([Path(d) for d in args.datasets], Path(args.out))
@@ -234,10 +234,11 @@ def cmd_merge_datasets(args: argparse.Namespace) -> int:
 
 
 def cmd_train_policy(args: argparse.Namespace) -> int:
-    from harvest_bt.learning import act, features
+    from harvest_bt.learning.collection.schema import REPO_ID
+    from harvest_bt.learning.training.train import train
 
     try:
-        report = act.train(Path(args.dataset), features.REPO_ID, Path(args.out), method=args.method,
+        report = train(Path(args.dataset), REPO_ID, Path(args.out), method=args.method,
                            steps=args.steps, batch_size=args.batch_size, seed=args.seed,
                            save_every=args.save_every, resume=args.resume, progress=True,
                            hold_after_end=not args.mask_padding, lr=args.lr,
@@ -249,10 +250,10 @@ def cmd_train_policy(args: argparse.Namespace) -> int:
 
 
 def cmd_export_policy(args: argparse.Namespace) -> int:
-    from harvest_bt.learning import act
+    from harvest_bt.learning.training.export import export_compact
 
     try:
-        out = act.export_compact(args.checkpoint, args.out, dtype=args.dtype)
+        out = export_compact(args.checkpoint, args.out, dtype=args.dtype)
     except (FileNotFoundError, ValueError) as err:
         raise UsageError(str(err)) from err
     size = (out / "model.safetensors").stat().st_size / 1e6
@@ -261,7 +262,7 @@ def cmd_export_policy(args: argparse.Namespace) -> int:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from harvest_bt.learning.evaluate import evaluate, parse_layouts, parse_methods, parse_seeds
+    from harvest_bt.learning.evaluation.evaluate import evaluate, parse_layouts, parse_methods, parse_seeds
 
     try:
         methods = parse_methods(args.methods)

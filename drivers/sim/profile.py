@@ -104,7 +104,7 @@ def make_policy(policy_config: dict[str, Any], control_rate: float, seed: int,
     if kind == "demonstrator":
         return ScriptedDemonstrator(control_rate=control_rate, seed=seed, **{**(demonstrator or {}), **policy_config})
     if kind == "act":
-        from harvest_bt.learning.policies import LeRobotPolicy
+        from harvest_bt.policy.lerobot import LeRobotPolicy
 
         if "checkpoint" not in policy_config:
             raise ValueError("sim profile: policy type 'act' needs a 'checkpoint' path")

@@ -2,7 +2,7 @@
 
 :class:`SimRenderer` keeps one :class:`mujoco.Renderer` and renders the world's ``"wrist"`` camera in
 three passes over one scene update: colour, depth (MuJoCo's linearised z-buffer = distance along the
-optical axis, i.e. the planar depth of DESIGN §3) and segmentation (geom id per pixel, mapped to fruit
+optical axis, i.e. the planar depth of docs/design.md §3) and segmentation (geom id per pixel, mapped to fruit
 ids). The depth is then made to look like a RealSense D405's:
 
 - **range clipping**: no depth nearer than ``near`` (0.07 m, the D405's minimum) or beyond ``far``;
@@ -12,7 +12,7 @@ ids). The depth is then made to look like a RealSense D405's:
   ``edge_threshold`` between neighbours) get 0, as stereo matching fails on occlusion edges;
 - optional random ``dropout`` of isolated pixels.
 
-0 means "no depth" (DESIGN §3). The noise-free, clipped depth is kept as ``depth_true`` for ground
+0 means "no depth" (docs/design.md §3). The noise-free, clipped depth is kept as ``depth_true`` for ground
 truth. ``K`` is exact: the MuJoCo camera is built from the same intrinsics (see :mod:`.world`).
 
 Importing this module does not import MuJoCo (:class:`CameraConfig` is plain data, used by the layout
@@ -134,6 +134,13 @@ class SimRenderer:
 
     def __exit__(self, *exc):
         self.close()
+
+    def colour(self) -> np.ndarray:
+        """The colour pass alone of the current state (H×W×3 uint8), the same pixels as ``render().rgb``;
+        no depth or segmentation pass, no noise drawn: for recorders that need the view at every
+        control step without changing the run."""
+        self.renderer.update_scene(self.world.data, camera=self.world.camera_id)
+        return self.renderer.render()
 
     def fruit_segmentation(self) -> np.ndarray:
         """The segmentation pass alone of the current state (H×W int32: fruit id, −1 elsewhere), as

@@ -1,10 +1,9 @@
-"""Learning: the demonstration dataset schema, its recorder, the `collect` pipeline, training through
-LeRobot, the policy driver and the evaluation protocol (DESIGN §8, §9).
+"""Learning, on top of the core and the drivers (docs/design.md §8, §9): it may import anything below it.
 
-LeRobot warns at import, with torchcodec's whole loading traceback, that it falls back to PyAV
-(torchcodec finds no system FFmpeg here; PyAV works): harmless, so that one logger is kept to errors.
+- :mod:`.collection`: demonstration collection into a LeRobotDataset (the dataset schema, the
+  recorder, recovery demonstrations, merging);
+- :mod:`.training`: training through LeRobot and the compact export;
+- :mod:`.evaluation`: the paper's evaluation protocol (Tables I and II) and the per-query log.
+
+The run-time that loads and queries a trained checkpoint is :mod:`harvest_bt.policy`, part of the core.
 """
-
-import logging
-
-logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)

@@ -1,6 +1,6 @@
 """What a policy's action chunk is relative to: every step to the one before, or all to the chunk's start.
 
-The tree executes a chunk of H per-step displacements (DESIGN §3: a_τ = [Δp, Δr, g], applied to the
+The tree executes a chunk of H per-step displacements (docs/design.md §3: a_τ = [Δp, Δr, g], applied to the
 previous commanded pose, R' = Exp(Δr)·R), and demonstrations record them so. A policy can learn that
 chunk in either of two frames (``action_frame`` of a training run, saved with its checkpoint):
 
@@ -85,7 +85,7 @@ def chunk_targets(positions: np.ndarray, rotations: np.ndarray, gripper: np.ndar
 
 
 def steps_from_chunk(chunk: np.ndarray) -> np.ndarray:
-    """Per-step displacements (H×7, DESIGN §3) that, executed from the pose at the query, reach each
+    """Per-step displacements (H×7, docs/design.md §3) that, executed from the pose at the query, reach each
     chunk-frame target c_τ at step τ: Δp_τ = c_τ − c_{τ−1}, Exp(Δr_τ) = Exp(c_τ) Exp(c_{τ−1})ᵀ
     (c_{−1} = the query pose itself), g as predicted."""
     chunk = np.asarray(chunk, dtype=np.float64)

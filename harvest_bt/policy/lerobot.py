@@ -1,4 +1,4 @@
-"""The LeRobot ACT policy driver (DESIGN §6): a trained checkpoint behind the ``Policy`` protocol.
+"""The LeRobot ACT policy driver (docs/design.md §6): a trained checkpoint behind the ``Policy`` protocol.
 
 ``LeRobotPolicy.from_checkpoint(path)`` loads ``ACTPolicy.from_pretrained`` and the pre/post
 processors saved with it (``make_pre_post_processors(config, pretrained_path=...)``, i.e.
@@ -7,17 +7,19 @@ processors saved with it (``make_pre_post_processors(config, pretrained_path=...
 to the policy input with the same ``downscale`` the dataset side uses, normalises through the saved
 preprocessor, asks the model for its whole chunk (``predict_action_chunk``: the tree executes the
 first k itself, so LeRobot's ``select_action`` queue is not used), unnormalises and returns H×7
-float64 actions in the project's convention (DESIGN §3): per-step displacements, converted from
+float64 actions in the project's convention (docs/design.md §3): per-step displacements, converted from
 the chunk frame when the checkpoint's ``harvest_bt_policy.json`` says it predicts in that frame
 (:mod:`.action_frames`).
 
 Measured on this machine's CPU (2 shared cores), 96×128 input, the default model of
-:mod:`harvest_bt.learning.act`: ~20–30 ms per chunk, downscaling and processors included.
+:mod:`harvest_bt.learning.training.configuration_act`: ~20–30 ms per chunk, downscaling and
+processors included.
 
 The Diffusion Policy baseline (``config.type == "diffusion"``) loads the same way through its own
 policy class (``DiffusionPolicy``); its ``predict_action_chunk`` returns ``n_action_steps`` actions
-from the current step on (56 for :data:`~harvest_bt.learning.act.DIFFUSION_DEFAULTS`: horizon 64,
-one observation step), so ``chunk_size`` is 56 ≥ the k = 50 the tree executes. Its sampling starts
+from the current step on (56 for
+:data:`~harvest_bt.learning.training.configuration_diffusion.DIFFUSION_DEFAULTS`: horizon 64, one
+observation step), so ``chunk_size`` is 56 ≥ the k = 50 the tree executes. Its sampling starts
 from Gaussian noise: the driver draws it from its own generator, seeded with ``seed`` at load and at
 every ``reset()``, so a run (and each attempt) is reproducible.
 """
@@ -26,13 +28,18 @@ from __future__ import annotations
 
 import contextlib
 import io
-
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .action_frames import check_action_frame, read_action_frame, steps_from_chunk
-from .act import ENV_KEY, IMAGE_KEY, MASK_KEY, STATE_KEY, downscale, method_of, resolve_pretrained_dir
+from .checkpoints import method_of, resolve_pretrained_dir
+from .features import ENV_KEY, IMAGE_KEY, MASK_KEY, STATE_KEY, downscale
+
+if TYPE_CHECKING:
+    from lerobot.policies.pretrained import PreTrainedPolicy
+    from lerobot.processor import PolicyProcessorPipeline
 
 #: Policy types (``config.type``) this driver can run, with their LeRobot names in ``name``.
 SUPPORTED_TYPES = {"act": "ACT", "diffusion": "Diffusion Policy"}
@@ -50,7 +57,8 @@ class LeRobotPolicy:
     (needs ``masks=`` on ``predict``).
     """
 
-    def __init__(self, policy, preprocessor, postprocessor, checkpoint: Path, device: str = "cpu",
+    def __init__(self, policy: PreTrainedPolicy, preprocessor: PolicyProcessorPipeline,
+                 postprocessor: PolicyProcessorPipeline, checkpoint: Path, device: str = "cpu",
                  seed: int = 0, action_frame: str = "step") -> None:
         import torch
 
@@ -115,7 +123,7 @@ class LeRobotPolicy:
         self.postprocessor.reset()
 
     def observation(self, rgb: np.ndarray, x_t: np.ndarray, e_t: np.ndarray,
-                    masks: np.ndarray | None = None) -> dict:
+                    masks: np.ndarray | None = None) -> dict[str, Any]:
         """The raw observation batch (before the preprocessor): images float (1, 3, H, W) in [0, 1]
         at the policy input size, state (1, 7), environment_state (1, 8) for hp-act."""
         torch = self._torch
@@ -145,7 +153,7 @@ class LeRobotPolicy:
 
     def predict(self, rgb: np.ndarray, x_t: np.ndarray, e_t: np.ndarray,
                 masks: np.ndarray | None = None) -> np.ndarray:
-        """The chunk of H actions (H×7 float64, per-step displacements, DESIGN §3) for one observation;
+        """The chunk of H actions (H×7 float64, per-step displacements, docs/design.md §3) for one observation;
         a chunk-frame policy's prediction is turned into them (:func:`~.action_frames.steps_from_chunk`)."""
         torch = self._torch
         batch = self.observation(rgb, x_t, e_t, masks)
@@ -158,7 +166,6 @@ class LeRobotPolicy:
             actions = self.postprocessor(actions)
         chunk = np.asarray(actions[0].detach().cpu().numpy(), dtype=np.float64)
         return steps_from_chunk(chunk) if self.action_frame == "chunk" else chunk
-
 
     def _diffusion_chunk(self, batch: dict):
         """Diffusion's chunk (1, n_action_steps, 7), normalised: its state input is (B, n_obs_steps, D)

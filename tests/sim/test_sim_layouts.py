@@ -123,7 +123,7 @@ def test_unknown_preset_is_a_clear_error():
 
 def test_preset_variants_are_reproducible_layouts_of_the_same_kind():
     from harvest_bt.drivers.sim.layouts import PRESET_PARAMS, preset_variant, variant_seed
-    from harvest_bt.learning.collect import episode_seed
+    from harvest_bt.learning.collection.collect import episode_seed
 
     assert preset_variant("dense", 0) is preset("dense")
     demo_seeds = {episode_seed(s, i) for s in range(3) for i in range(300)}

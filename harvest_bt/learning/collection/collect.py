@@ -30,7 +30,7 @@ the scripted demonstrator aiming a distance drawn per try from ``offset`` (m) of
 as the learner (:class:`~.handover.OffsetDemonstrator`): the correction back onto the line that a
 learned policy which drifted sideways needs, and that ordinary demonstrations never show.
 
-Files in ``out_dir`` besides the dataset (LeRobot ignores them):
+Files in ``out_dir`` besides the dataset (LeRobot ignores them; :mod:`.dataset` writes them):
 
 - ``collect_config.json``: what the collection was made with (seed, tree, profile, overrides,
   image shape, the demonstrator's options); a resume with other settings is refused, so a dataset
@@ -56,13 +56,8 @@ import contextlib
 import copy
 import json
 import logging
-import os
-import shutil
-import signal
-import threading
 import time
 from collections import Counter
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -70,17 +65,15 @@ from typing import Any
 import numpy as np
 
 from harvest_bt.drivers.sim.layouts import MIXED_CANOPY, mixed_canopy_params
+from harvest_bt.policy.features import DEFAULT_IMAGE_SHAPE
 
-from .features import DATASET_FEATURES, DEFAULT_IMAGE_SHAPE, FPS, REPO_ID, TASK, USE_VIDEOS, image_shape_of
+from .dataset import LOG_FILE, open_collection, write_checkpoint
+from .interrupts import interrupts_deferred, quiet_video_encoder, sigterm_as_interrupt
 from .recorder import DemoRecorder
+from .schema import FPS, REPO_ID, TASK, USE_VIDEOS
 
 log = logging.getLogger("harvest_bt.collect")
 
-CONFIG_FILE = "collect_config.json"
-LOG_FILE = "collect_log.jsonl"
-CHECKPOINT_FILE = "collect_checkpoint.json"
-#: dataset parts that are only ever added to between checkpoints (new files after a resume)
-_DATA_DIRS = ("data", "videos", "meta/episodes")
 #: the handover step range of recovery demonstrations: 1 to 6 s into the attempt at 12 Hz, i.e. from
 #: the first chunk's approach to the last centimetres before the close, where the learner's errors are
 DEFAULT_HANDOVER = (12, 72)
@@ -161,127 +154,6 @@ def episode_seed(seed: int, index: int) -> int:
         if value not in PRESET_SEEDS:
             return value
         salt += 1
-
-
-# -- files next to the dataset -----------------------------------------------------------------------------
-
-
-def _write_json_atomic(path: Path, data: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
-    os.replace(tmp, path)
-
-
-def _dataset_files(root: Path) -> list[str]:
-    files = []
-    for sub in _DATA_DIRS:
-        d = root / sub
-        if d.is_dir():
-            files += [p.relative_to(root).as_posix() for p in d.rglob("*") if p.is_file()]
-    return sorted(files)
-
-
-def _write_checkpoint(root: Path, next_try: int) -> dict[str, Any]:
-    """Snapshot the (finalized) dataset: counts, info/stats text, and the file list."""
-    info = json.loads((root / "meta" / "info.json").read_text())
-    stats = root / "meta" / "stats.json"
-    state = {"episodes": int(info["total_episodes"]), "frames": int(info["total_frames"]), "next_try": int(next_try),
-             "info": info, "stats": json.loads(stats.read_text()) if stats.exists() else None,
-             "files": _dataset_files(root)}
-    _write_json_atomic(root / CHECKPOINT_FILE, state)
-    return state
-
-
-def _restore_checkpoint(root: Path, state: dict[str, Any]) -> list[str]:
-    """Roll ``root`` back to ``state`` (after a hard kill); returns the files removed."""
-    keep = set(state["files"])
-    removed = [f for f in _dataset_files(root) if f not in keep]
-    for f in removed:
-        (root / f).unlink()
-    for sub in _DATA_DIRS:  # empty folders left behind
-        d = root / sub
-        if d.is_dir():
-            for p in sorted(d.rglob("*"), key=lambda p: len(p.parts), reverse=True):
-                if p.is_dir() and not any(p.iterdir()):
-                    p.rmdir()
-    if (root / "images").is_dir():  # staging PNGs of an episode in progress
-        shutil.rmtree(root / "images")
-    for tmp in root.glob("tmp*"):  # the video encoder's temporary folders
-        if tmp.is_dir():
-            shutil.rmtree(tmp)
-    _write_json_atomic(root / "meta" / "info.json", state["info"])
-    if state["stats"] is None:
-        (root / "meta" / "stats.json").unlink(missing_ok=True)
-    else:
-        _write_json_atomic(root / "meta" / "stats.json", state["stats"])
-    return removed
-
-
-def _read_log(root: Path) -> list[dict[str, Any]]:
-    path = root / LOG_FILE
-    if not path.exists():
-        return []
-    entries = []
-    for line in path.read_text().splitlines():
-        line = line.strip()
-        if line:
-            try:
-                entries.append(json.loads(line))
-            except json.JSONDecodeError:  # a line cut by a hard kill
-                break
-    return entries
-
-
-def _rewrite_log(root: Path, entries: list[dict[str, Any]]) -> None:
-    tmp = root / (LOG_FILE + ".tmp")
-    tmp.write_text("".join(json.dumps(e) + "\n" for e in entries))
-    os.replace(tmp, root / LOG_FILE)
-
-
-# -- interrupts ---------------------------------------------------------------------------------------------
-
-
-@contextlib.contextmanager
-def _sigterm_as_interrupt() -> Iterator[None]:
-    """SIGTERM (and SIGHUP) raise KeyboardInterrupt while collecting, so the dataset gets finalized."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum, frame):
-        raise KeyboardInterrupt(f"signal {signum}")
-
-    old = {}
-    for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
-        if sig is not None:
-            old[sig] = signal.signal(sig, handler)
-    try:
-        yield
-    finally:
-        for sig, h in old.items():
-            signal.signal(sig, h)
-
-
-@contextlib.contextmanager
-def _interrupts_deferred() -> Iterator[None]:
-    """Hold Ctrl-C/SIGTERM while an episode is written, then raise KeyboardInterrupt after it."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught: list[int] = []
-
-    def handler(signum, frame):
-        caught.append(signum)
-
-    sigs = [signal.SIGINT, signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
-    old = {sig: signal.signal(sig, handler) for sig in sigs}
-    try:
-        yield
-    finally:
-        for sig, h in old.items():
-            signal.signal(sig, h)
-    if caught:
-        raise KeyboardInterrupt(f"signal {caught[0]}")
 
 
 # -- one try --------------------------------------------------------------------------------------------------
@@ -519,62 +391,6 @@ def _learner_identity(settings: dict[str, Any]) -> dict[str, Any]:
     return {"learner": settings["learner"], "handover": list(settings["handover"])}
 
 
-def _open_dataset(out_dir: Path, settings: dict[str, Any], resume: bool):
-    """(dataset in write mode, next try index, episodes already there)."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-    repo_id = settings["repo_id"]
-    identity = _identity(settings)
-    has_dataset = (out_dir / "meta" / "info.json").exists()
-    if has_dataset and not resume:
-        if not settings["overwrite"]:
-            raise FileExistsError(f"{out_dir} already holds a dataset: resume it, or pass overwrite=True "
-                                  f"to start over (deletes it)")
-        shutil.rmtree(out_dir)
-        has_dataset = False
-    if has_dataset:
-        config_path = out_dir / CONFIG_FILE
-        if not config_path.exists():
-            raise ValueError(f"{out_dir} holds a LeRobot dataset that harvest-bt did not collect (no {CONFIG_FILE})")
-        before = json.loads(config_path.read_text())
-        changed = {k: (before.get(k), identity.get(k)) for k in sorted(set(identity) | set(before))
-                   if before.get(k) != identity.get(k)}
-        if changed:
-            what = ", ".join(f"{k}: {a!r} → {b!r}" for k, (a, b) in changed.items())
-            raise ValueError(f"{out_dir} was collected with other settings ({what}); resume with the same "
-                             f"settings or start a new dataset")
-        checkpoint_path = out_dir / CHECKPOINT_FILE
-        if not checkpoint_path.exists():
-            raise ValueError(f"{out_dir}: no {CHECKPOINT_FILE}: the collection was stopped before its first "
-                             f"checkpoint; start over (resume=False, overwrite=True)")
-        state = json.loads(checkpoint_path.read_text())
-        info = json.loads((out_dir / "meta" / "info.json").read_text())
-        if (info["total_episodes"], info["total_frames"]) != (state["episodes"], state["frames"]) \
-                or _dataset_files(out_dir) != state["files"]:
-            removed = _restore_checkpoint(out_dir, state)
-            log.warning("%s was not finalized (hard stop): rolled back to the checkpoint at %d episodes "
-                        "(removed %d file(s)); the tries after it are redone", out_dir, state["episodes"], len(removed))
-        entries = [e for e in _read_log(out_dir) if e["try"] < state["next_try"]]
-        _rewrite_log(out_dir, entries)
-        dataset = LeRobotDataset.resume(repo_id, root=out_dir)
-        if image_shape_of(dataset.meta.features) != settings["image_shape"]:  # pragma: no cover - guarded by identity
-            raise ValueError(f"{out_dir}: images are {image_shape_of(dataset.meta.features)}, not {settings['image_shape']}")
-        return dataset, int(state["next_try"]), int(state["episodes"])
-    if out_dir.exists():
-        if any(out_dir.iterdir()):
-            raise FileExistsError(f"{out_dir} exists and is not a harvest-bt dataset; give an empty or new folder")
-        out_dir.rmdir()  # LeRobotDataset.create wants to make the folder itself
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    dataset = LeRobotDataset.create(repo_id=repo_id, fps=FPS,
-                                    features=DATASET_FEATURES(settings["image_shape"], settings["use_videos"],
-                                                              masks=bool(settings["masks"])),
-                                    root=out_dir, use_videos=bool(settings["use_videos"]))
-    _write_json_atomic(out_dir / CONFIG_FILE, identity)
-    (out_dir / LOG_FILE).touch()
-    _write_checkpoint(out_dir, next_try=0)
-    return dataset, 0, 0
-
-
 def _log_entry(outcome: _Try, recovery: bool, multi_attempt: bool) -> dict[str, Any]:
     """The collect_log.jsonl line of one attempt (one try when it takes one attempt)."""
     attempt = outcome.attempt or {}
@@ -604,6 +420,13 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
     ``checkpoint_every``, ``max_ticks``, ``overwrite``, ``learner``, ``offset``, ``handover``). Ctrl-C/SIGTERM stop after finalizing the
     dataset (the episode in progress is lost) and return with ``interrupted=True``.
     """
+    with quiet_video_encoder():
+        return _collect(out_dir, episodes, seed, resume, progress, options)
+
+
+def _collect(out_dir: Path, episodes: int, seed: int, resume: bool, progress: bool,
+             options: dict[str, Any]) -> CollectReport:
+    """:func:`collect`'s body (its ``options`` as a dict)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from tqdm import tqdm
 
@@ -611,7 +434,6 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
     from harvest_bt.tree.loader import TreeLibrary, default_tree_paths
 
     t_start = time.perf_counter()
-    os.environ.setdefault("SVT_LOG", "1")  # the AV1 encoder's banner per episode: errors only
     out_dir = Path(out_dir)
     if int(episodes) < 0:
         raise ValueError("episodes must be ≥ 0")
@@ -626,14 +448,14 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
     learner = None
     recovery = settings["learner"] is not None or settings["offset"] is not None
     if settings["learner"] is not None:  # a bad checkpoint fails here, before any dataset
-        from .policies import LeRobotPolicy
+        from harvest_bt.policy.lerobot import LeRobotPolicy
 
         learner = LeRobotPolicy.from_checkpoint(settings["learner"])
 
     # the demonstrator's options as the tries will build it (the profile's, under config overrides)
     settings["demonstrator"] = {**(load_profile(settings["profile"]).config.get("demonstrator") or {}),
                                 **((settings["config"] or {}).get("demonstrator") or {})}
-    dataset, next_try, have = _open_dataset(out_dir, settings, resume)
+    dataset, next_try, have = open_collection(out_dir, settings, _identity(settings), resume)
     report = CollectReport(kept=0, dropped=0, reasons=Counter(), frames=0, wall_s=0.0, out_dir=out_dir,
                            resumed_from=have, total_episodes=have, total_frames=int(dataset.meta.total_frames))
     max_tries = settings["max_tries"] if settings["max_tries"] is not None else 2 * int(episodes) + 20
@@ -644,12 +466,12 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
     if have:
         say(f"resuming {out_dir}: {have} episode(s) there, next try {next_try}")
     try:
-        with _sigterm_as_interrupt():
+        with sigterm_as_interrupt():
             while report.total_episodes < int(episodes) and report.tries < max_tries:
                 index = next_try
                 outcomes = _run_try(index, episode_seed(settings["seed"], index), library, settings,
                                     try_overrides(index, settings, overrides), learner=learner)
-                with _interrupts_deferred():
+                with interrupts_deferred():
                     for outcome in outcomes:
                         entry = _log_entry(outcome, recovery, settings["attempts"] > 1)
                         if outcome.success:
@@ -682,7 +504,7 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
                     bar.set_postfix(kept=report.kept, dropped=report.dropped, refresh=False)
                     if since_checkpoint >= int(settings["checkpoint_every"]) and report.total_episodes < int(episodes):
                         dataset.finalize()
-                        _write_checkpoint(out_dir, next_try)
+                        write_checkpoint(out_dir, next_try)
                         dataset = LeRobotDataset.resume(settings["repo_id"], root=out_dir)
                         since_checkpoint = 0
     except KeyboardInterrupt:
@@ -697,7 +519,7 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
         raise
     bar.close()
     dataset.finalize()
-    _write_checkpoint(out_dir, next_try)
+    write_checkpoint(out_dir, next_try)
     report.complete = report.total_episodes >= int(episodes)
     report.wall_s = time.perf_counter() - t_start
     return report

@@ -13,7 +13,7 @@ learner reached (``harvest-bt collect --learner CKPT``, :mod:`.collect`).
 The handover can fall inside a learner chunk (the tree executes k of its H actions before asking
 again): the chunk returned then is the learner's first actions up to the handover and, after them,
 the demonstrator's plan from the pose those actions reach (``p' = p + Δp``, ``R' = Exp(Δr)·R``,
-DESIGN §3), so the arm is handed over at exactly that step without re-querying.
+docs/design.md §3), so the arm is handed over at exactly that step without re-querying.
 
 The learner need not be a learned policy: :class:`OffsetDemonstrator` is the scripted demonstrator
 aiming a fixed distance off the approach line (``harvest-bt collect --offset``). A learned policy
@@ -41,7 +41,7 @@ from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
 
 
 def state_after(x_t: np.ndarray, actions: np.ndarray) -> np.ndarray:
-    """x_t = [p, r, g] after executing per-step displacements ``actions`` (n×7) from it (DESIGN §3:
+    """x_t = [p, r, g] after executing per-step displacements ``actions`` (n×7) from it (docs/design.md §3:
     p' = p + Δp, R' = Exp(Δr)·R, g the last action's target; unchanged for n = 0)."""
     x_t = np.asarray(x_t, dtype=float)
     p, R, g = x_t[:3].copy(), rotvec_to_matrix(x_t[3:6]), float(x_t[6])

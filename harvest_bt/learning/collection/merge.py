@@ -15,7 +15,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from .features import REPO_ID
+from .schema import REPO_ID
 
 MERGE_FILE = "merge_config.json"
 COLLECT_CONFIG = "collect_config.json"

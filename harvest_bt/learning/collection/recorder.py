@@ -1,25 +1,34 @@
-"""DemoRecorder: one dataset frame per executed policy action of a run (DESIGN §8).
+"""DemoRecorder: one dataset frame per executed policy action of a run (docs/design.md §8).
 
 Attached to a run's drivers, it wraps ``drivers.motion.execute_action`` — which only ExecuteChunk
 calls: retract, back-off, bin and home moves go through ``start_move``/``step`` and are not recorded —
 and, just before each action is applied, takes the observation the policy would be given at that
 control step:
 
-- the wrist RGB of the current state, downscaled to the policy's resolution (:func:`~.features.downscale`);
-  on the sim it is the camera renderer's own colour pass at full resolution (about 9 ms at 640×480,
-  plus 2 ms for the downscale), without the depth and segmentation passes (45 ms for all three) and
-  without touching the camera's noise generator or its last frame, so recording does not change the run;
+- the wrist RGB of the current state, downscaled to the policy's resolution
+  (:func:`~harvest_bt.policy.features.downscale`); on the sim it is the renderer's colour pass alone
+  at full resolution (``SimRenderer.colour()``: about 9 ms at 640×480, plus 2 ms for the downscale),
+  without the depth and segmentation passes (45 ms for all three) and without touching the camera's
+  noise generator or its last frame, so recording does not change the run;
 - x_t = [p, r, g] from ``motion.ee_pose()`` (measured joints) and ``gripper.opening()``, as QueryPolicy forms it;
 - e_t by eq. (9) from the blackboard's held target (``/target/P_hat``, ``/target/valid``,
   ``/target/confidence``: what tracking last produced), as QueryPolicy forms it;
 
-- with ``masks=True``, the fruit-mask image of the same view (:func:`~.features.mask_image`): on the
-  sim the renderer's segmentation pass alone (~5 ms), every fruit still on its magnet with at least
-  the detector's ``min_pixels`` visible — the masks the sim detector reports, without its random
-  misses (a detector miss would have to draw from the detector's generator and change the run);
+- with ``masks=True``, the fruit-mask image of the same view (:func:`~harvest_bt.policy.features.mask_image`):
+  on the sim the renderer's segmentation pass alone (``SimRenderer.fruit_segmentation()``, ~5 ms),
+  every fruit still on its magnet with at least the detector's ``min_pixels`` visible — the masks the
+  sim detector reports, without its random misses (a detector miss would have to draw from the
+  detector's generator and change the run);
 
 then records the action as sent (float32). An action the motion driver rejects or cannot reach is
 not recorded (the attempt fails then, and its demonstration is dropped anyway).
+
+Why the sources are the sim renderer's and not a driver interface's: the recorder needs the view at
+every executed action (12 Hz), while the tree captures a frame and detects only when it queries the
+policy (every k = 50 actions), and ``Camera.capture()``/``Detector.detect()`` would draw from the
+camera's and the detector's noise generators (and lost frames), so calling them would change the run
+being recorded. Off the sim, the default RGB source is the last frame on the blackboard (stale
+between queries) and a mask source must be given.
 """
 
 from __future__ import annotations
@@ -35,8 +44,10 @@ import py_trees
 from harvest_bt import blackboard as bbk
 from harvest_bt.method.state import ee_state, harvest_point_state
 
-from .features import (ACTION_KEY, DEFAULT_IMAGE_SHAPE, ENV_KEY, IMAGE_KEY, MASK_KEY, STATE_KEY, TASK, downscale,
-                       mask_image)
+from harvest_bt.policy.features import (ACTION_KEY, DEFAULT_IMAGE_SHAPE, ENV_KEY, IMAGE_KEY, MASK_KEY, STATE_KEY,
+                                        downscale, mask_image)
+
+from .schema import TASK
 
 
 @dataclass
@@ -60,25 +71,10 @@ class DemoFrame:
         return frame
 
 
-def sim_rgb_source(renderer: Any) -> Callable[[], np.ndarray]:
-    """The colour pass alone of a :class:`~harvest_bt.drivers.sim.render.SimRenderer` (full resolution).
-
-    Same pixels as ``renderer.render().rgb`` for the same world state: one ``update_scene`` and one
-    colour render of the same MuJoCo renderer and camera, no depth/segmentation passes, no noise drawn."""
-    mj_renderer, world = renderer.renderer, renderer.world
-    if mj_renderer is None:
-        raise RuntimeError("the sim renderer is closed")
-
-    def rgb() -> np.ndarray:
-        mj_renderer.update_scene(world.data, camera=world.camera_id)
-        return mj_renderer.render()
-
-    return rgb
-
-
 def sim_mask_source(renderer: Any, min_pixels: int = 1) -> Callable[[], np.ndarray]:
-    """The fruit-mask image (full resolution, :func:`~.features.mask_image`) of the sim's current view:
-    the segmentation pass alone, the fruits still on their magnet with ≥ ``min_pixels`` visible."""
+    """The fruit-mask image (full resolution, :func:`~harvest_bt.policy.features.mask_image`) of the
+    sim's current view: the segmentation pass alone, the fruits still on their magnet with ≥
+    ``min_pixels`` visible."""
     world = renderer.world
 
     def masks() -> np.ndarray:
@@ -106,8 +102,8 @@ class DemoRecorder:
     """Records one :class:`DemoFrame` per action ``drivers.motion.execute_action`` executes.
 
     ``image_shape`` (H, W) is the policy's resolution; ``rgb_source`` a callable giving the current
-    full-resolution wrist RGB (default: the sim renderer's colour pass when ``drivers.extras`` has a
-    ``renderer``, else the last frame on the blackboard). Use :meth:`attach`/:meth:`detach` or
+    full-resolution wrist RGB (default: the sim renderer's colour pass, ``renderer.colour``, when
+    ``drivers.extras`` has a ``renderer``, else the last frame on the blackboard). Use :meth:`attach`/:meth:`detach` or
     ``with DemoRecorder(drivers) as rec: run_tree(...)``; ``frames`` holds the recording, ``clear()``
     starts over. ``record_time_s`` is the wall time spent recording (render, downscale, states).
     ``masks`` records the fruit-mask image too, from ``mask_source`` (a callable giving the full-size
@@ -128,8 +124,8 @@ class DemoRecorder:
         renderer = getattr(drivers, "extras", {}).get("renderer")
         if rgb_source is not None:
             self.rgb_source = rgb_source
-        elif renderer is not None and hasattr(renderer, "renderer") and hasattr(renderer, "world"):
-            self.rgb_source = sim_rgb_source(renderer)
+        elif renderer is not None and hasattr(renderer, "colour"):
+            self.rgb_source = renderer.colour
         else:
             self.rgb_source = _BlackboardFrameSource(self._blackboard)
         self.mask_source: Callable[[], np.ndarray] | None = None
