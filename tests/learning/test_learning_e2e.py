@@ -7,9 +7,10 @@ from __future__ import annotations
 import numpy as np
 
 from harvest_bt.drivers.profiles import load_profile
-from harvest_bt.learning import act, features
-from harvest_bt.learning.collect import collect
-from harvest_bt.learning.policies import LeRobotPolicy
+from harvest_bt.learning.collection.collect import collect
+from harvest_bt.learning.collection.schema import REPO_ID
+from harvest_bt.learning.training.train import train
+from harvest_bt.policy.lerobot import LeRobotPolicy
 from harvest_bt.run import run_tree
 
 TINY = {"dim_model": 32, "n_heads": 2, "dim_feedforward": 64, "n_encoder_layers": 1, "n_decoder_layers": 1,
@@ -19,8 +20,8 @@ TINY = {"dim_model": 32, "n_heads": 2, "dim_feedforward": 64, "n_encoder_layers"
 def test_collect_train_load_and_run_one_attempt(library, tmp_path):
     report = collect(tmp_path / "demos", 2, seed=3, progress=False, image_shape=(48, 64))
     assert report.kept == 2 and report.complete
-    trained = act.train(tmp_path / "demos", features.REPO_ID, tmp_path / "train", method="hp-act", steps=4,
-                        batch_size=4, save_every=4, log_every=2, progress=False, **TINY)
+    trained = train(tmp_path / "demos", REPO_ID, tmp_path / "train", method="hp-act", steps=4,
+                    batch_size=4, save_every=4, log_every=2, progress=False, **TINY)
     assert trained.step == 4
     policy = LeRobotPolicy.from_checkpoint(tmp_path / "train")
     profile = load_profile("sim")

@@ -10,19 +10,20 @@ import numpy as np
 import pytest
 
 from harvest_bt.drivers.profiles import load_profile
-from harvest_bt.learning import act
-from harvest_bt.learning.policies import LeRobotPolicy
+from harvest_bt.policy.checkpoints import shipped_checkpoint, shipped_names
+from harvest_bt.policy.features import ENV_KEY, IMAGE_KEY, STATE_KEY
+from harvest_bt.policy.lerobot import LeRobotPolicy
 
 
 def test_the_shipped_checkpoint_is_an_hp_act_policy_with_its_processors_and_card():
-    folder = act.shipped_checkpoint("hp-act")
-    assert "hp-act" in act.shipped_names()
+    folder = shipped_checkpoint("hp-act")
+    assert "hp-act" in shipped_names()
     names = {f.name for f in folder.iterdir()}
     assert {"config.json", "model.safetensors", "policy_preprocessor.json", "policy_postprocessor.json",
             "MODEL_CARD.md"} <= names
     config = json.loads((folder / "config.json").read_text())
     assert config["type"] == "act" and config["chunk_size"] == 100 and config["n_action_steps"] == 50
-    assert set(config["input_features"]) == {act.IMAGE_KEY, act.STATE_KEY, act.ENV_KEY}
+    assert set(config["input_features"]) == {IMAGE_KEY, STATE_KEY, ENV_KEY}
     assert config["pretrained_backbone_weights"] is None and config["push_to_hub"] is False
     card = (folder / "MODEL_CARD.md").read_text()
     for needed in ("harvest-bt collect", "harvest-bt train-policy", "steps", "seed"):
@@ -33,7 +34,7 @@ def test_the_shipped_checkpoint_is_an_hp_act_policy_with_its_processors_and_card
 def test_lerobot_from_pretrained_loads_it():
     from lerobot.policies.act.modeling_act import ACTPolicy
 
-    policy = ACTPolicy.from_pretrained(act.shipped_checkpoint("hp-act"))
+    policy = ACTPolicy.from_pretrained(shipped_checkpoint("hp-act"))
     assert policy.config.env_state_feature is not None  # e_t is an input
     assert all(np.isfinite(p.detach().numpy()).all() for p in policy.parameters())
 

@@ -13,12 +13,12 @@ import pytest
 
 from harvest_bt.drivers.profiles import load_profile
 from harvest_bt.drivers.sim.layouts import mixed_canopy_params
-from harvest_bt.learning.collect import (CHECKPOINT_FILE, LOG_FILE, PRESET_SEEDS, CollectReport, collect,
-                                         episode_seed)
-from harvest_bt.learning.features import (ACTION_KEY, ACTION_NAMES, DATASET_FEATURES, ENV_KEY, ENV_NAMES, FPS,
-                                          IMAGE_KEY, MASK_KEY, REPO_ID, STATE_KEY, STATE_NAMES, TASK, downscale,
-                                          mask_image)
-from harvest_bt.learning.recorder import DemoRecorder
+from harvest_bt.learning.collection.collect import PRESET_SEEDS, CollectReport, collect, episode_seed
+from harvest_bt.learning.collection.dataset import CHECKPOINT_FILE, LOG_FILE
+from harvest_bt.learning.collection.recorder import DemoRecorder
+from harvest_bt.learning.collection.schema import (ACTION_NAMES, DATASET_FEATURES, ENV_NAMES, FPS, REPO_ID,
+                                                   STATE_NAMES, TASK)
+from harvest_bt.policy.features import ACTION_KEY, ENV_KEY, IMAGE_KEY, MASK_KEY, STATE_KEY, downscale, mask_image
 from harvest_bt.run import run_tree
 
 SHAPE = (48, 64)  # small images keep the test fast; the default is 240×320
@@ -227,7 +227,7 @@ def test_failed_demonstrations_are_dropped_with_their_reason(tmp_path):
 
 
 def test_varied_targets_take_the_nearest_fruit_on_every_other_try():
-    from harvest_bt.learning.collect import try_overrides
+    from harvest_bt.learning.collection.collect import try_overrides
 
     varied, scheduler = {"targets": "varied"}, {"targets": "scheduler"}
     assert try_overrides(0, varied, {"max_attempts": 1}) == {"max_attempts": 1}

@@ -8,11 +8,12 @@ import json
 import numpy as np
 import pytest
 
-from harvest_bt.learning.collect import LOG_FILE, collect, handover_step
-from harvest_bt.learning.features import ENV_KEY, STATE_KEY
-from harvest_bt.learning.handover import (AttemptProgress, HandoverPolicy, OffsetDemonstrator, draw_offset,
-                                         offset_vector, state_after)
+from harvest_bt.learning.collection.collect import collect, handover_step
+from harvest_bt.learning.collection.dataset import LOG_FILE
+from harvest_bt.learning.collection.handover import (AttemptProgress, HandoverPolicy, OffsetDemonstrator,
+                                                    draw_offset, offset_vector, state_after)
 from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
+from harvest_bt.policy.features import ENV_KEY, STATE_KEY
 
 SHAPE = (48, 64)
 
@@ -134,7 +135,7 @@ def test_attempt_progress_counts_the_frames_of_the_attempt_in_progress():
 def test_collect_with_a_learner_keeps_the_demonstrators_part_from_the_handover(tmp_path):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from harvest_bt.learning.features import REPO_ID
+    from harvest_bt.learning.collection.schema import REPO_ID
 
     plain, recovery = tmp_path / "plain", tmp_path / "recovery"
     collect(plain, 1, seed=3, progress=False, image_shape=SHAPE, masks=False)
@@ -165,7 +166,7 @@ def test_collect_with_a_learner_keeps_the_demonstrators_part_from_the_handover(t
 
 
 def test_collect_with_a_learner_and_attempts_hands_every_attempt_over_at_its_own_step(tmp_path):
-    from harvest_bt.learning.features import REPO_ID
+    from harvest_bt.learning.collection.schema import REPO_ID
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     root = tmp_path / "later"
@@ -215,7 +216,7 @@ def test_recovery_and_fine_tuning_flags_fail_in_one_line(tmp_path, capsys, argv,
 def test_a_failed_recovery_try_says_whether_the_learner_or_the_demonstrator_lost_the_fruit():
     from types import SimpleNamespace
 
-    from harvest_bt.learning.collect import _failed_before
+    from harvest_bt.learning.collection.collect import _failed_before
 
     class World:
         def __init__(self, detached_at):
@@ -270,7 +271,7 @@ def test_collect_with_an_offset_keeps_the_correction_back_onto_the_line(tmp_path
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from harvest_bt.drivers.demonstrator import approach_axis
-    from harvest_bt.learning.features import REPO_ID
+    from harvest_bt.learning.collection.schema import REPO_ID
 
     out = tmp_path / "offset"
     report = collect(out, 1, seed=3, progress=False, image_shape=SHAPE, masks=False, offset=(0.015, 0.015),

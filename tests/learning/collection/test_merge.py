@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from harvest_bt.cli import main
-from harvest_bt.learning.merge import MERGE_FILE, merge_datasets
-from test_act import REPO, make_dataset
+from harvest_bt.learning.collection.merge import MERGE_FILE, merge_datasets
+
+from tiny_lerobot import REPO, make_dataset
 
 
 def load(root):

@@ -1,4 +1,5 @@
-"""The evaluation command's core (harvest_bt.learning.evaluate): cases, tables, plots, failed methods."""
+"""The evaluation command's core (harvest_bt.learning.evaluation.evaluate): cases, the tables and plots it
+writes, failed methods."""
 
 from __future__ import annotations
 
@@ -9,7 +10,8 @@ from pathlib import Path
 import cv2
 import pytest
 
-from harvest_bt.learning import evaluate as ev
+from harvest_bt.learning.evaluation import evaluate as ev
+from harvest_bt.learning.evaluation import tables as tb
 from harvest_bt.metrics import summarise
 
 
@@ -71,9 +73,9 @@ def test_demonstrator_cases_and_tables(evaluated):
     assert [r["method"] for r in rows] == ["demonstrator", "missing", "crashy"]
     assert float(rows[0]["success_rate"]) == pytest.approx(expected["success_rate"])
     md = (out / "table1.md").read_text()
-    assert f"| demonstrator | {ev.fmt_pct(expected['success_rate'])} | {ev.fmt_interval(expected['success_ci95'])} | " \
-           f"{ev.fmt_pct(expected['approach_rate'])} | " \
-           f"{ev.fmt_s(expected['mean_cycle_time_s'])} | 3 |" in md
+    assert f"| demonstrator | {tb.fmt_pct(expected['success_rate'])} | {tb.fmt_interval(expected['success_ci95'])} | " \
+           f"{tb.fmt_pct(expected['approach_rate'])} | " \
+           f"{tb.fmt_s(expected['mean_cycle_time_s'])} | 3 |" in md
 
     table2 = json.loads((out / "table2.json").read_text())
     bins = [r for r in table2["rows"] if r["method"] == "demonstrator"]
@@ -110,35 +112,7 @@ def test_crash_inside_the_tree_is_a_failed_row(evaluated):
     assert not report.complete
 
 
-def _attempt(success: bool, phi: float, cycle: float | None = None, reason: str | None = "closed_early") -> dict:
-    return {"success": success, "approach": True, "phi": phi, "cycle_time_s": cycle if success else None,
-            "failure_reason": None if success else reason}
-
-
-def test_markdown_dash_for_undefined_cycle_time(tmp_path):
-    methods = {"act-rgb": ev.MethodResult("act-rgb", "ckpt", attempts=[_attempt(False, 0.1), _attempt(False, 0.6)]),
-               "hp-act": ev.MethodResult("hp-act", "ckpt2", attempts=[_attempt(True, 0.1, 11.64), _attempt(False, 0.8)])}
-    md = ev.table1_markdown(methods, cases=2)
-    # Wilson 95 % intervals: 0 of 2 → 0–66 %, 1 of 2 → 9–91 %, 1 of 1 → 21–100 %
-    assert "| act-rgb | 0 | 0–66 | 100 | — | 2 | closed_early ×2 |" in md
-    assert "| hp-act | 50 | 9–91 | 100 | 11.6 | 2 | closed_early ×1 |" in md
-    t2 = ev.table2_markdown(methods)
-    assert "| φ ∈ [0.00, 0.25) | 100 | 21–100 | 100 | 11.6 | 1 |" in t2
-    assert "| φ ∈ [0.25, 0.50) | — | — | — | — | 0 |" in t2
-    files = ev.write_tables(methods, tmp_path, cases=2)
-    assert all(p.exists() for p in files.values())
-    assert json.loads(files["table1_json"].read_text())["methods"][0]["mean_cycle_time_s"] is None
-    rows = list(csv.DictReader(files["table1_csv"].open()))
-    assert float(rows[1]["success_ci95_low"]) == pytest.approx(0.0945, abs=1e-4)
-    assert float(rows[1]["success_ci95_high"]) == pytest.approx(0.9055, abs=1e-4)
-    bins = list(csv.DictReader(files["table2_csv"].open()))
-    assert bins[1]["success_ci95_low"] == "" and bins[1]["attempts"] == "0"  # no attempts: no interval
-
-
-def test_formatting_and_parsing():
-    assert ev.fmt_pct(0.88) == "88" and ev.fmt_pct(0.885) == "88.5" and ev.fmt_pct(None) == "—"
-    assert ev.fmt_interval([0.7672, 0.9069]) == "77–91" and ev.fmt_interval(None) == "—"
-    assert ev.fmt_s(21.54) == "21.5" and ev.fmt_s(None) == "—"
+def test_parsing():
     assert ev.parse_methods("hp-act=runs/train-hp-act, act-rgb=runs/a,demonstrator") == {
         "hp-act": "runs/train-hp-act", "act-rgb": "runs/a", "demonstrator": None}
     # a bare name: the shipped checkpoint of that name (or a folder of that name when there is one)
@@ -168,7 +142,6 @@ def test_several_seeds_pool_their_layouts_round_by_round():
     assert plan[:4] == ev.episode_plan(0, max_rounds=1)                       # seed 0 alone: the presets
     assert plan[4]["noise_seed"] == 2 and plan[12]["noise_seed"] == ev.round_seed(0, 1)
     assert ev.parse_seeds("0") == [0] and ev.parse_seeds("0,2,6-8") == [0, 2, 6, 7, 8]
-    assert ev.seed_text([0, 2]) == "0,2" and ev.seed_text(3) == "3"
     for bad, msg in (("x", "is not a seed"), ("3-1", "empty"), ("1,1", "repeats"), ("1,", "is not a seed")):
         with pytest.raises(ValueError, match=msg):
             ev.parse_seeds(bad)

@@ -1,5 +1,5 @@
-"""Policy queries beside the demonstrator's chunk (harvest_bt.learning.query_log): hand-computed
-records and gains, and `eval --queries` on a policy with a known flaw (it comes in 1 cm off the line)."""
+"""Policy queries beside the demonstrator's chunk (harvest_bt.learning.evaluation.query_log):
+hand-computed records and gains, and `eval --queries` on a policy with a known flaw (it comes in 1 cm off the line)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,9 @@ import json
 import numpy as np
 import pytest
 
-from harvest_bt.learning.query_log import ComparedPolicy, approach_frame, lateral_gain, query_record, turn_taken
 from harvest_bt.drivers.demonstrator import grasp_orientation
+from harvest_bt.learning.evaluation.query_log import (ComparedPolicy, approach_frame, lateral_gain, query_record,
+                                                      turn_taken)
 from harvest_bt.method.state import harvest_point_state
 from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
 
@@ -94,8 +95,8 @@ def test_eval_queries_show_a_policy_that_ignores_the_offset(tmp_path):
     """A 'checkpoint' that is the demonstrator aiming 1.5 cm sideways: it comes in parallel to the
     line (gain ≈ 0) where the demonstrator converges on it (≈ 1)."""
     from harvest_bt.drivers.sim import profile as sim_profile
-    from harvest_bt.learning import evaluate as ev
-    from harvest_bt.learning.handover import OffsetDemonstrator
+    from harvest_bt.learning.evaluation import evaluate as ev
+    from harvest_bt.learning.collection.handover import OffsetDemonstrator
 
     real = sim_profile.make_policy
 
