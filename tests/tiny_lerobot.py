@@ -1,8 +1,8 @@
 """A tiny LeRobotDataset for the policy and training tests (imported by tests/policy and
 tests/learning; tests/ is on sys.path as the folder of the root conftest).
 
-3 episodes × 30 frames of 48×64 images whose actions are a function of e_t, and the settings of a
-tiny ACT transformer (the ResNet-18 is LeRobot ACT's smallest backbone).
+3 episodes × 30 frames of 48×64 images whose actions are a function of e_t, the settings of a tiny
+ACT transformer (the ResNet-18 is LeRobot ACT's smallest backbone).
 """
 
 from __future__ import annotations

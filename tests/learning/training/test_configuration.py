@@ -12,6 +12,12 @@ from harvest_bt.policy.features import ENV_KEY, IMAGE_KEY, MASK_KEY, STATE_KEY
 from tiny_lerobot import SHAPE, features
 
 
+@pytest.fixture(scope="module")
+def meta():
+    """The tiny dataset's feature dict (what make_config reads of a dataset's metadata)."""
+    return features()
+
+
 def test_hp_act_config_normalises_every_feature_type_and_downloads_nothing(meta):
     cfg = make_config("hp-act", meta)
     from lerobot.configs.types import FeatureType, NormalizationMode

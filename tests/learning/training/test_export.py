@@ -12,7 +12,17 @@ import torch
 from harvest_bt.learning.training.export import export_compact
 from harvest_bt.policy.lerobot import LeRobotPolicy
 
-from tiny_lerobot import E_T, RGB, X_T
+from tiny_lerobot import E_T, REPO, RGB, TINY, X_T, make_dataset
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """hp-act, 2 steps on a small tiny dataset (a TrainReport)."""
+    from harvest_bt.learning.training.train import train
+
+    root = make_dataset(tmp_path_factory.mktemp("export") / "ds", episodes=2, frames=20)
+    return train(root, REPO, tmp_path_factory.mktemp("export") / "run", steps=2, batch_size=4, save_every=2,
+                 progress=False, **TINY)
 
 
 def test_compact_export_loads_and_predicts_like_the_original(trained, tmp_path):

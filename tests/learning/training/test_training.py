@@ -20,6 +20,26 @@ from harvest_bt.policy.lerobot import LeRobotPolicy
 from tiny_lerobot import E_T, REPO, RGB, SHAPE, TINY, X_T, make_dataset
 
 
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    return make_dataset(tmp_path_factory.mktemp("act") / "ds")
+
+
+@pytest.fixture(scope="module")
+def meta(dataset):
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+
+    return LeRobotDatasetMetadata(REPO, root=dataset)
+
+
+@pytest.fixture(scope="module")
+def trained(dataset, tmp_path_factory):
+    """hp-act, 20 steps, a checkpoint every 10."""
+    out = tmp_path_factory.mktemp("act") / "run"
+    return train(dataset, REPO, out, method="hp-act", steps=20, batch_size=8, save_every=10, log_every=5,
+                 seed=0, progress=False, **TINY)
+
+
 def test_training_writes_lerobot_checkpoints(trained):
     from lerobot.policies.act.modeling_act import ACTPolicy
 
