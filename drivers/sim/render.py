@@ -137,6 +137,13 @@ class SimRenderer:
     def __exit__(self, *exc):
         self.close()
 
+    def colour(self) -> np.ndarray:
+        """The colour pass alone of the current state (H×W×3 uint8), the same pixels as ``render().rgb``;
+        no depth or segmentation pass, no noise drawn: for recorders that need the view at every
+        control step without changing the run."""
+        self.renderer.update_scene(self.world.data, camera=self.world.camera_id)
+        return self.renderer.render()
+
     def fruit_segmentation(self) -> np.ndarray:
         """The segmentation pass alone of the current state (H×W int32: fruit id, −1 elsewhere), as
         ``render().segmentation``; for recorders that need the fruit masks without a full frame."""
