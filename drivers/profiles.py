@@ -1,4 +1,4 @@
-"""Driver profiles: YAML files that pick the backends of a run (DESIGN §6).
+"""Driver profiles: YAML files that pick the backends of a run (docs/design.md §6).
 
 A profile is ``trees/profiles/<name>.yaml`` (or any path)::
 
@@ -51,13 +51,14 @@ class Profile:
             raise ProfileError(f"{self.path}: backend '{self.backend}' cannot be loaded: {exc}") from exc
         return func(self.config, seed, control_rate=control_rate, policy=policy)
 
-    def with_config(self, edits: dict[str, Any]) -> Profile:
-        """A copy whose config has ``edits`` merged one level deep: a mapping merges into the mapping
-        already there (``{"demonstrator": {"speed": 0.1}}`` keeps the other options), anything else
-        replaces the value (``{"layout": None}``)."""
+    def with_config(self, edits: dict[str, Any], merge: bool = False) -> Profile:
+        """A copy whose config has each entry of ``edits`` set (``{"policy": {"type": "demonstrator"}}``
+        replaces the policy). ``merge``: a mapping merges into the mapping already there, one level
+        deep (``{"demonstrator": {"speed": 0.1}}`` keeps the other options), as a user's config
+        overrides are applied."""
         config = copy.deepcopy(self.config)
         for key, value in edits.items():
-            if isinstance(value, dict) and isinstance(config.get(key), dict):
+            if merge and isinstance(value, dict) and isinstance(config.get(key), dict):
                 config[key] = {**config[key], **copy.deepcopy(value)}
             else:
                 config[key] = copy.deepcopy(value)

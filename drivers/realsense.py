@@ -1,8 +1,8 @@
 """Intel RealSense (D405) camera backend: live device or a recorded file, through pyrealsense2.
 
-Implements the :class:`~harvest_bt.interfaces.Camera` protocol with DESIGN §3 units: RGB
+Implements the :class:`~harvest_bt.interfaces.Camera` protocol with docs/design.md §3 units: RGB
 uint8 H×W×3, depth float32 metres (0 = no depth) aligned to the colour image, K the colour stream's
-intrinsics (OpenCV camera frame), stamps in seconds. The D405 pitfalls of DESIGN §10 are handled
+intrinsics (OpenCV camera frame), stamps in seconds. The D405 pitfalls of docs/design.md §10 are handled
 here once: the depth unit is read from the device (``get_depth_scale()``, 0.0001 m on a D405, never
 assumed to be 1 mm), depth is aligned to colour with ``rs.align``, intrinsics come from the stream
 profile.

@@ -1,4 +1,4 @@
-"""The blackboard schema: every key the built-in leaves share (DESIGN §5).
+"""The blackboard schema: every key the built-in leaves share (docs/design.md §5).
 
 Keys are absolute and namespaced by concern. Leaves declare the ones they read and write
 (``READS``/``WRITES``), so the py_trees activity stream, ``ticks.jsonl`` and the replay page show who

@@ -274,7 +274,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         seeds = parse_seeds(args.seed)
         report = evaluate(methods, Path(args.out), cases=args.cases, seed=seeds[0] if len(seeds) == 1 else seeds,
                           tree=args.tree, progress=True, trees=args.trees, layouts=parse_layouts(args.layouts),
-                          queries=args.queries)
+                          queries=args.queries, profile=args.profile)
     except (FileNotFoundError, ValueError) as err:
         raise UsageError(str(err)) from err
     print(report.format())
@@ -437,6 +437,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "experiment: occlusion-0..3, every fruit behind 0, 1, 2 or 4 front leaves) or layout names, "
                         "comma-separated")
     p.add_argument("--tree", default="harvest")
+    p.add_argument("--profile", default="sim",
+                   help="driver profile name or file with layouts and a policy (default: sim, the MuJoCo canopy)")
     p.add_argument("--out", default="runs/eval")
     p.add_argument("--queries", action="store_true",
                    help="also log every policy query beside the scripted demonstrator's chunk from the same state "

@@ -43,8 +43,8 @@ class Session:
     def create(cls, tree: str = "harvest", profile: str | Path | Profile = "sim", *,
                trees: Sequence[str | Path] = (), config: dict[str, Any] | None = None,
                params: dict[str, Any] | None = None, library: TreeLibrary | None = None) -> Session:
-        """Load ``profile`` (a name, a file or a :class:`Profile`) and the tree library, apply the
-        ``config`` edits (:meth:`Profile.with_config`) and the tree parameter overrides: the
+        """Load ``profile`` (a name, a file or a :class:`Profile`) and the tree library, set the
+        ``config`` entries (:meth:`Profile.with_config`) and the tree parameter overrides: the
         profile's params that the tree has, then ``params``. Raises ProfileError, TreeLoadError
         (an unknown tree or parameter, an invalid value) before any driver is built."""
         prof = profile if isinstance(profile, Profile) else load_profile(str(profile))
@@ -59,9 +59,10 @@ class Session:
         session.build_tree()  # validates the overrides before any driver starts
         return session
 
-    def with_config(self, edits: dict[str, Any]) -> Session:
-        """The same session on the profile with ``edits`` merged into its config."""
-        return replace(self, profile=self.profile.with_config(edits))
+    def with_config(self, edits: dict[str, Any], merge: bool = False) -> Session:
+        """The same session on the profile with ``edits`` set in its config (``merge``: mappings
+        merged into those there, :meth:`~harvest_bt.drivers.profiles.Profile.with_config`)."""
+        return replace(self, profile=self.profile.with_config(edits, merge=merge))
 
     def with_params(self, **params: Any) -> Session:
         """The same session with more tree parameter overrides (validated)."""

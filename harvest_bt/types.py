@@ -1,4 +1,4 @@
-"""Plain data types shared by the core, the leaves and the drivers (DESIGN §3 frames and units).
+"""Plain data types shared by the core, the leaves and the drivers (docs/design.md §3 frames and units).
 
 SI units throughout. Pixels are ``(u, v)`` = (column, row), OpenCV convention. Masks are boolean
 ``H×W`` arrays; depth is float32 metres with 0 or NaN meaning "no depth".

@@ -105,3 +105,12 @@ def test_same_seed_gives_the_same_run(tmp_path):
     for out in (a, b):
         assert cli("run", "harvest", "--profile", "mock", "--seed", "7", "--out", str(out)).returncode == 0
     assert (a / "attempts.json").read_text() == (b / "attempts.json").read_text()
+
+
+def test_eval_takes_a_profile_and_refuses_one_without_layouts_in_one_line(tmp_path):
+    result = cli("eval", "--methods", "demonstrator", "--profile", "mock", "--out", str(tmp_path / "ev"))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert result.stderr.strip() == ("harvest-bt: error: profile 'mock' has no layouts/policy: the evaluation "
+                                     "needs the sim profile")
+    result = cli("eval", "--methods", "demonstrator", "--profile", str(tmp_path / "nowhere.yaml"))
+    assert result.returncode == 2 and result.stderr.startswith("harvest-bt: error: unknown profile")

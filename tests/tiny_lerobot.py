@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from harvest_bt.policy.features import ACTION_KEY, ENV_KEY, IMAGE_KEY, MASK_KEY, STATE_KEY
 
@@ -68,3 +69,17 @@ def make_dataset(root: Path, episodes: int = 3, frames: int = 30, shape: tuple[i
         ds.save_episode()
     ds.finalize()
     return root
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    """A tiny dataset (:func:`make_dataset` defaults), one per test module that imports this fixture."""
+    return make_dataset(tmp_path_factory.mktemp("act") / "ds")
+
+
+@pytest.fixture(scope="module")
+def meta(dataset):
+    """The tiny dataset's LeRobot metadata."""
+    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
+
+    return LeRobotDatasetMetadata(REPO, root=dataset)

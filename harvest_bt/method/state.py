@@ -1,5 +1,5 @@
 """Policy input vectors: the harvest-point state e_t of eq. (9) (eq:envstate) and the end-effector
-state x_t (paper §III-A), laid out as in DESIGN §3.
+state x_t (paper §III-A), laid out as in docs/design.md §3.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""SE(3) and rotation-vector helpers (DESIGN §3), thin wrappers around scipy's ``Rotation``.
+"""SE(3) and rotation-vector helpers (docs/design.md §3), thin wrappers around scipy's ``Rotation``.
 
 Poses are 4×4 homogeneous matrices; orientations are rotation vectors (axis × angle, radians) as in
 the end-effector state x_t and the action a (paper §III-A).
@@ -35,7 +35,7 @@ def matrix_to_pose(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def apply_action(T: np.ndarray, action7: np.ndarray) -> np.ndarray:
-    """Apply one action a = [Δp, Δr, g] (paper §III-A) to the end-effector pose T_BE (DESIGN §3).
+    """Apply one action a = [Δp, Δr, g] (paper §III-A) to the end-effector pose T_BE (docs/design.md §3).
 
     Both increments are expressed in the base frame B: p' = p + Δp and R' = Exp(Δr)·R (left
     multiplication). The gripper target g does not touch the pose and is ignored here.

@@ -1,1 +1,1 @@
-"""Motion: Pinocchio kinematics and IK, Ruckig smoothing, ACT-chunk execution (DESIGN §3, §6)."""
+"""Motion: Pinocchio kinematics and IK, Ruckig smoothing, ACT-chunk execution (docs/design.md §3, §6)."""

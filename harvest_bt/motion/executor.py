@@ -270,7 +270,7 @@ class CartesianExecutor:
     # -- Motion protocol ---------------------------------------------------------------------------------
 
     def execute_action(self, action: np.ndarray) -> MotionStatus:
-        """Apply one action [Δp, Δr, g] (DESIGN §3) over one control period; no motion when it fails.
+        """Apply one action [Δp, Δr, g] (docs/design.md §3) over one control period; no motion when it fails.
 
         Δp and Δr are clamped to the per-action steps, the target position into the workspace; a move in
         progress is abandoned (the stream continues from its last waypoint reached).

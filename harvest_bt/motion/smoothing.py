@@ -1,4 +1,4 @@
-"""Jerk-limited joint setpoints with Ruckig (DESIGN §1: "Ruckig-smoothed Pinocchio IK").
+"""Jerk-limited joint setpoints with Ruckig (docs/design.md §1: "Ruckig-smoothed Pinocchio IK").
 
 :class:`JointSmoother` turns joint targets that arrive at the control rate (12 Hz) into setpoints at
 the arm's servo rate, every one within the velocity (URDF), acceleration and jerk (arm.yaml) limits.

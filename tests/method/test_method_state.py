@@ -1,4 +1,4 @@
-"""Eq. (9) layout, the end-effector state x_t, and the SE(3) helpers behind them (DESIGN §3)."""
+"""Eq. (9) layout, the end-effector state x_t, and the SE(3) helpers behind them (docs/design.md §3)."""
 
 import numpy as np
 import pytest

@@ -132,7 +132,7 @@ def test_chunk_moves_tcp_by_summed_displacement(rig, model):
     chunk = smooth_chunk()
     for a in chunk:
         assert executor.execute_action(a).done
-    # the commanded target accumulates the actions exactly (DESIGN §3: p' = p + Δp, R' = Exp(Δr)·R) ...
+    # the commanded target accumulates the actions exactly (docs/design.md §3: p' = p + Δp, R' = Exp(Δr)·R) ...
     R_expected = T0[:3, :3]
     for a in chunk:
         R_expected = rotvec_to_matrix(a[3:6]) @ R_expected

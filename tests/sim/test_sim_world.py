@@ -216,18 +216,26 @@ def _move(world, q, p0, p1, R, speed=0.1, rate=125.0):
     return q
 
 
-def test_grasp_pull_off_and_release_into_the_bin(w):
-    fruit = w.layout.fruits[0]
+def _close_on(world, fruit):
+    """Put the open hand 15 cm before the fruit's harvest point on its approach axis, move in to the
+    centre and close; returns the joints, the centre, the approach axis and the grasp orientation."""
     c = np.asarray(fruit.centre)
     u = approach_axis(c)
     R = grasp_orientation(u)
     hp = annotated_harvest_point(c, fruit.radius, fruit.stem_anchor)
     q = arm_ik(hp - 0.15 * u, R, q_ref=HOME_Q)
-    w.set_arm_q(q)
-    q = _move(w, q, hp - 0.15 * u, c, R)
-    assert w.is_attached(fruit.id)
-    w.set_gripper_opening(0.0)
-    w.step(300)
+    world.set_arm_q(q)
+    q = _move(world, q, hp - 0.15 * u, c, R)
+    attached = world.is_attached(fruit.id)
+    world.set_gripper_opening(0.0)
+    world.step(300)
+    return q, c, u, R, attached
+
+
+def test_grasp_pull_off_and_release_into_the_bin(w):
+    fruit = w.layout.fruits[0]
+    q, c, u, R, attached = _close_on(w, fruit)
+    assert attached
     s = w.fruit_state(fruit.id)
     assert s.touching_fingers and not s.touching_arm and s.attached
     assert w.fruit_in_gripper() == fruit.id
@@ -303,15 +311,7 @@ def test_a_naive_straight_approach_harvests_most_preset_fruits():
         world = SimWorld(preset(name))
         for f in world.layout.fruits:
             world.reset()
-            c = np.asarray(f.centre)
-            u = approach_axis(c)
-            R = grasp_orientation(u)
-            hp = annotated_harvest_point(c, f.radius, f.stem_anchor)
-            q = arm_ik(hp - 0.15 * u, R, q_ref=HOME_Q)
-            world.set_arm_q(q)
-            q = _move(world, q, hp - 0.15 * u, c, R)
-            world.set_gripper_opening(0.0)
-            world.step(300)
+            q, c, u, R, _ = _close_on(world, f)
             _move(world, q, c, c - 0.15 * u + np.array([0.0, 0.0, 0.03]), R)
             s = world.fruit_state(f.id)
             results.append((name, f.id, s.touching_fingers and not s.attached))

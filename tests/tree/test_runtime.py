@@ -63,3 +63,68 @@ def test_halt_terminates_every_running_node(library):
     runner.halt()
     assert all(n.status == py_trees.common.Status.INVALID for n in root.iterate())
     assert drivers.arm.stopped
+
+
+class _Helpful(py_trees.behaviour.Behaviour):
+    """Raises from a helper its update calls (or from setup / terminate)."""
+
+    def __init__(self, name, where):
+        super().__init__(name)
+        self.where = where
+
+    def setup(self, **kwargs):
+        if self.where == "setup":
+            raise ValueError("no camera")
+
+    def _helper(self):
+        raise ZeroDivisionError("in a helper")
+
+    def update(self):
+        if self.where == "update":
+            self._helper()
+        return py_trees.common.Status.RUNNING
+
+    def terminate(self, new_status):
+        if self.where == "terminate" and new_status == py_trees.common.Status.INVALID:
+            raise KeyError("terminate")
+
+
+class _StopSpy:
+    def __init__(self):
+        self.stopped = 0
+
+    def stop(self):
+        self.stopped += 1
+
+
+def _tree(where):
+    from harvest_bt.tree.spec import NodeMeta
+
+    leaf = _Helpful("Leaf", where)
+    leaf.hbt = NodeMeta("Helpful", "t/Seq/Leaf")
+    root = py_trees.composites.Sequence("Seq", memory=True, children=[py_trees.behaviours.Success("Ok"), leaf])
+    return root, leaf
+
+
+def test_a_fault_is_attributed_to_the_node_whose_method_raised_and_no_method_is_replaced():
+    from harvest_bt.interfaces import Drivers
+    from harvest_bt.runtime import TreeRunner
+
+    for where, phase, kind in (("update", "update", ZeroDivisionError), ("setup", "setup", ValueError)):
+        root, leaf = _tree(where)
+        spy = _StopSpy()
+        result = TreeRunner(root, Drivers(clock=None, arm=spy), "t").run(max_ticks=5)
+        assert (result.error.path, result.error.phase, type(result.error.error)) == ("t/Seq/Leaf", phase, kind)
+        assert spy.stopped == 1
+        assert not {"initialise", "update", "terminate"} & set(vars(leaf))  # nothing patched onto the node
+
+
+def test_a_terminate_that_raises_while_halting_still_stops_the_drivers(caplog):
+    from harvest_bt.interfaces import Drivers
+    from harvest_bt.runtime import TreeRunner
+
+    root, _ = _tree("terminate")
+    spy = _StopSpy()
+    result = TreeRunner(root, Drivers(clock=None, arm=spy), "t").run(max_ticks=3)
+    assert result.stopped_by_limit and spy.stopped == 1
+    assert "node 't/Seq/Leaf' raised in terminate: KeyError" in caplog.text

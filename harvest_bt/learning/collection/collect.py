@@ -70,6 +70,7 @@ import numpy as np
 
 from harvest_bt.drivers.sim.generator import MIXED_CANOPY, mixed_canopy_params
 from harvest_bt.policy.features import DEFAULT_IMAGE_SHAPE
+from harvest_bt.session import Session
 
 from .dataset import LOG_FILE, open_collection, write_checkpoint
 from .interrupts import interrupts_deferred, quiet_video_encoder, sigterm_as_interrupt
@@ -193,29 +194,21 @@ def handover_step(seed: int, handover: tuple[int, int], attempt: int = 1) -> int
     return int(np.random.default_rng(key).integers(first, last + 1))
 
 
-def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], overrides: dict[str, Any],
+def _run_try(index: int, seed: int, session: Session, settings: dict[str, Any], overrides: dict[str, Any],
              learner: Any = None) -> list[_Try]:
     """Try ``index``: one canopy, the tree run for up to ``settings["attempts"]`` attempts; one
     :class:`_Try` per attempt made (one with the reason when the run made none)."""
-    from harvest_bt.drivers.profiles import load_profile
-    from harvest_bt.run import run_tree
-
     t0 = time.perf_counter()
     result = _Try(index=index, seed=seed)
-    profile = load_profile(settings["profile"])
-    profile.config["layout"] = None  # generated from the seed
+    edits: dict[str, Any] = {"layout": None}  # generated from the seed
     if settings["layouts"] == "mixed":
         result.layout_params = mixed_canopy_params(seed)
-        profile.config["layout_params"] = dict(result.layout_params)
-    if "policy" in profile.config:
-        profile.config["policy"] = {"type": "demonstrator"}  # the demonstrations are the scripted demonstrator's
-    for key, value in (settings["config"] or {}).items():
-        if isinstance(value, dict) and isinstance(profile.config.get(key), dict):
-            profile.config[key] = {**profile.config[key], **copy.deepcopy(value)}
-        else:
-            profile.config[key] = copy.deepcopy(value)
+        edits["layout_params"] = dict(result.layout_params)
+    if "policy" in session.profile.config:
+        edits["policy"] = {"type": "demonstrator"}  # the demonstrations are the scripted demonstrator's
+    try_session = session.with_config(edits).with_config(settings["config"] or {}, merge=True)
     try:
-        drivers = profile.build(seed=seed)
+        drivers = try_session.open_drivers(seed=seed)
     except ValueError as err:  # e.g. a generated layout whose fruits do not fit
         result.reason = f"layout: {err}"
         result.wall_s = time.perf_counter() - t0
@@ -227,13 +220,10 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
     recorder = DemoRecorder(drivers, settings["image_shape"], masks=bool(settings["masks"]))
     start = 0
     if settings["offset"] is not None:
-        from harvest_bt.drivers.sim.profile import make_policy
-
         from .handover import OffsetDemonstrator, draw_offset
 
         result.offset = draw_offset(seed, settings["offset"])
-        learner = OffsetDemonstrator(make_policy({"type": "demonstrator"}, float(FPS), seed, settings.get("demonstrator")),
-                                     *result.offset)
+        learner = OffsetDemonstrator(try_session.make_policy({"type": "demonstrator"}, seed), *result.offset)
     if learner is not None:
         from .handover import AttemptProgress, HandoverPolicy
 
@@ -250,12 +240,9 @@ def _run_try(index: int, seed: int, library: Any, settings: dict[str, Any], over
                                             steps_executed=lambda: len(recorder.frames) + recorder.rejected)
     try:
         with recorder:
-            report = run_tree(library, settings["tree"], drivers, out_dir=None, overrides=overrides,
-                              max_ticks=settings["max_ticks"])
+            report = try_session.run(drivers, out_dir=None, max_ticks=settings["max_ticks"], **overrides)
     finally:
-        renderer = drivers.extras.get("renderer")
-        if renderer is not None and hasattr(renderer, "close"):
-            renderer.close()
+        drivers.close()
     result.end_reason = report.end_reason
     result.record_s = recorder.record_time_s
     if report.error is not None or not report.attempts:
@@ -434,21 +421,15 @@ def _collect(out_dir: Path, episodes: int, seed: int, resume: bool, progress: bo
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from tqdm import tqdm
 
-    from harvest_bt.drivers.profiles import load_profile
-    from harvest_bt.tree.loader import TreeLibrary, default_tree_paths
-
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
     if int(episodes) < 0:
         raise ValueError("episodes must be ≥ 0")
     settings = _settings(seed, options)
-    library = TreeLibrary.load(default_tree_paths() + [Path(p) for p in (settings["trees"] or [])])
-    scope = library.params_of(settings["tree"])
-    profile_params = load_profile(settings["profile"]).params
-    overrides = {k: v for k, v in profile_params.items() if k in scope}
-    overrides.update(settings["params"] or {})
-    overrides["max_attempts"] = settings["attempts"]  # one attempt per demonstration, `attempts` per canopy
-    library.build(settings["tree"], overrides=overrides)  # bad overrides fail here, before any dataset
+    # one attempt per demonstration, `attempts` per canopy; bad input fails here, before any dataset
+    session = Session.create(settings["tree"], settings["profile"], trees=settings["trees"] or (),
+                             params=settings["params"]).with_params(max_attempts=settings["attempts"])
+    overrides = session.overrides
     learner = None
     recovery = settings["learner"] is not None or settings["offset"] is not None
     if settings["learner"] is not None:  # a bad checkpoint fails here, before any dataset
@@ -457,7 +438,7 @@ def _collect(out_dir: Path, episodes: int, seed: int, resume: bool, progress: bo
         learner = LeRobotPolicy.from_checkpoint(settings["learner"])
 
     # the demonstrator's options as the tries will build it (the profile's, under config overrides)
-    settings["demonstrator"] = {**(load_profile(settings["profile"]).config.get("demonstrator") or {}),
+    settings["demonstrator"] = {**(session.profile.config.get("demonstrator") or {}),
                                 **((settings["config"] or {}).get("demonstrator") or {})}
     dataset, next_try, have = open_collection(out_dir, settings, _identity(settings), resume)
     report = CollectReport(kept=0, dropped=0, reasons=Counter(), frames=0, wall_s=0.0, out_dir=out_dir,
@@ -473,7 +454,7 @@ def _collect(out_dir: Path, episodes: int, seed: int, resume: bool, progress: bo
         with sigterm_as_interrupt():
             while report.total_episodes < int(episodes) and report.tries < max_tries:
                 index = next_try
-                outcomes = _run_try(index, episode_seed(settings["seed"], index), library, settings,
+                outcomes = _run_try(index, episode_seed(settings["seed"], index), session, settings,
                                     try_overrides(index, settings, overrides), learner=learner)
                 with interrupts_deferred():
                     for outcome in outcomes:

@@ -36,7 +36,6 @@ Files in ``out_dir`` (rewritten after every episode, so an interrupted evaluatio
 
 from __future__ import annotations
 
-import copy
 import json
 import logging
 import os
@@ -260,10 +259,7 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     """
     from tqdm import tqdm
 
-    from harvest_bt.drivers.profiles import load_profile
-    from harvest_bt.drivers.sim.profile import make_policy
-    from harvest_bt.run import run_tree
-    from harvest_bt.tree.loader import TreeLibrary, default_tree_paths
+    from harvest_bt.session import Session
 
     from .query_log import ComparedPolicy, lateral_gain, turn_taken
 
@@ -284,21 +280,19 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     dirs = {name: _safe_dirname(name) for name in methods}
     if len(set(dirs.values())) != len(dirs):
         raise ValueError(f"method names collide as folder names: {sorted(methods)}")
-    library = TreeLibrary.load(default_tree_paths() + [Path(p) for p in (trees or [])])
-    base_profile = load_profile(profile)
+    session = Session.create(tree, profile, trees=trees or (), params=params)  # bad input fails here, before any run
+    base_profile = session.profile
     if "layout" not in base_profile.config or "policy" not in base_profile.config:
         raise ValueError(f"profile '{base_profile.name}' has no layouts/policy: the evaluation needs the sim profile")
-    scope = library.params_of(tree)
-    overrides = {k: v for k, v in base_profile.params.items() if k in scope}
-    overrides.update(params or {})
-    library.build(tree, overrides=dict(overrides, max_attempts=1))  # bad overrides fail here, before any run
+    session.with_params(max_attempts=1)  # the per-episode override is valid for this tree
+    overrides = session.overrides
     plan = episode_plan(seeds, max_rounds, layouts)
     results = {name: MethodResult(name=name, spec=None if spec is None else str(spec)) for name, spec in methods.items()}
     out_dir.mkdir(parents=True, exist_ok=True)
     settings = {"cases": cases, "seed": seed_value, "tree": tree, "profile": base_profile.name,
                 "max_rounds": max_rounds, "layouts": list(layouts), "overrides": _jsonable(overrides),
                 "methods": {n: results[n].spec for n in methods}}
-    executed = int(overrides.get("k", scope.get("k", 50)))
+    executed = int(session.params.get("k", 50))
     query_records: dict[str, list[dict[str, Any]]] = {name: [] for name in methods}
     report = EvalReport(methods=results, cases=cases, seed=seed_value, out_dir=out_dir)
 
@@ -337,11 +331,10 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
             pconfig = policy_config(spec)
             try:
                 if pconfig["type"] != DEMONSTRATOR:  # load the checkpoint once; every episode reuses it
-                    cached_policy = make_policy(dict(pconfig), 12.0, seeds[0])
+                    cached_policy = session.make_policy(pconfig, seeds[0])
                     m.policy_name = getattr(cached_policy, "name", type(cached_policy).__name__)
                     if queries:
-                        reference = make_policy({"type": DEMONSTRATOR}, 12.0, seeds[0],
-                                                base_profile.config.get("demonstrator"))
+                        reference = session.make_policy({"type": DEMONSTRATOR}, seeds[0])
                         cached_policy = ComparedPolicy(cached_policy, reference, executed=executed)
             except Exception as exc:  # a checkpoint that does not load: this method fails, the others run
                 m.error = f"policy does not load: {one_line(exc)}"
@@ -376,21 +369,19 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
                 drivers = None
                 end_reason, error = None, None
                 try:
-                    prof = copy.deepcopy(base_profile)
-                    prof.config["layout"] = ep["layout"]
-                    prof.config["layout_variant"] = ep["variant"]
-                    prof.config["policy"] = {"type": DEMONSTRATOR}  # a checkpoint's policy replaces it below
-                    drivers = prof.build(seed=ep["noise_seed"])
+                    episode_session = session.with_config({"layout": ep["layout"], "layout_variant": ep["variant"],
+                                                           "policy": {"type": DEMONSTRATOR}})
                     if cached_policy is not None:
                         cached_policy.reset()
                         if isinstance(cached_policy, ComparedPolicy):
                             cached_policy.take()  # nothing of an episode that crashed mid-attempt
-                        drivers.policy = cached_policy
+                    # a checkpoint's policy, loaded once, drives every episode; else the profile's demonstrator
+                    drivers = episode_session.open_drivers(seed=ep["noise_seed"], policy=cached_policy)
                     m.policy_name = m.policy_name or getattr(drivers.policy, "name", type(drivers.policy).__name__)
                     variant = f"~{ep['variant']}" if ep["variant"] else ""
                     run_dir = mdir / "runs" / f"{ep['round']}-{ep['layout']}{variant}" if dumps else None
-                    run = run_tree(library, tree, drivers, out_dir=run_dir, overrides=dict(overrides, max_attempts=needed),
-                                   max_ticks=max_ticks, on_attempt=on_attempt)
+                    run = episode_session.run(drivers, out_dir=run_dir, max_ticks=max_ticks, on_attempt=on_attempt,
+                                              max_attempts=needed)
                     # attempts recorded at the last tick may not have reached on_attempt: take them from the report
                     for record in run.attempts[len(m.attempts) - before:]:
                         on_attempt(record)
@@ -401,12 +392,8 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
                     error = f"crash on {ep['layout']} (round {ep['round']}): {one_line(exc)}"
                     log.debug("method %s crashed", name, exc_info=True)
                 finally:
-                    renderer = getattr(drivers, "extras", {}).get("renderer") if drivers is not None else None
-                    if renderer is not None and hasattr(renderer, "close"):
-                        try:
-                            renderer.close()
-                        except Exception:  # pragma: no cover - closing is best effort
-                            pass
+                    if drivers is not None:
+                        drivers.close()
                 got = m.attempts[before:]
                 episode = dict(meta, attempts=len(got), successes=sum(1 for a in got if a["success"]),
                                end_reason=end_reason, error=error, wall_s=round(time.perf_counter() - t_ep, 2))

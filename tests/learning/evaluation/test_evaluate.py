@@ -31,9 +31,9 @@ class CrashingPolicy:
 def evaluated(tmp_path_factory):
     """One short evaluation on the sim (~10 s): the demonstrator for 3 cases, a checkpoint that does
     not exist, and a policy that raises inside the tree."""
-    from harvest_bt.drivers.sim import profile as sim_profile
+    from harvest_bt import session as session_module  # where the evaluation makes its policies
 
-    real = sim_profile.make_policy
+    real = session_module.make_policy
 
     def make_policy(config, control_rate, seed, demonstrator=None):
         if config.get("checkpoint") == "crashing-policy":
@@ -41,7 +41,7 @@ def evaluated(tmp_path_factory):
         return real(config, control_rate, seed, demonstrator)
 
     mp = pytest.MonkeyPatch()
-    mp.setattr(sim_profile, "make_policy", make_policy)
+    mp.setattr(session_module, "make_policy", make_policy)
     out = tmp_path_factory.mktemp("eval")
     try:
         report = ev.evaluate({"demonstrator": None, "missing": str(out / "no-such-checkpoint"),

@@ -94,11 +94,11 @@ def test_compared_policy_returns_the_policys_chunk_and_skips_bad_ones():
 def test_eval_queries_show_a_policy_that_ignores_the_offset(tmp_path):
     """A 'checkpoint' that is the demonstrator aiming 1.5 cm sideways: it comes in parallel to the
     line (gain ≈ 0) where the demonstrator converges on it (≈ 1)."""
-    from harvest_bt.drivers.sim import profile as sim_profile
+    from harvest_bt import session as session_module  # where the evaluation makes its policies
     from harvest_bt.learning.evaluation import evaluate as ev
     from harvest_bt.learning.collection.handover import OffsetDemonstrator
 
-    real = sim_profile.make_policy
+    real = session_module.make_policy
 
     def make_policy(config, control_rate, seed, demonstrator=None):
         if config.get("checkpoint") == "offset-policy":
@@ -106,7 +106,7 @@ def test_eval_queries_show_a_policy_that_ignores_the_offset(tmp_path):
         return real(config, control_rate, seed, demonstrator)
 
     mp = pytest.MonkeyPatch()
-    mp.setattr(sim_profile, "make_policy", make_policy)
+    mp.setattr(session_module, "make_policy", make_policy)
     try:
         ev.evaluate({"offset": "offset-policy", "demo": None}, tmp_path, cases=2, seed=0, progress=False, queries=True)
     finally:

@@ -3,26 +3,13 @@ items; the augmentation moves every image of an item together."""
 
 from __future__ import annotations
 
-import pytest
 import torch
 
 from harvest_bt.learning.training.data import ChunkedFrames, open_dataset
 from harvest_bt.learning.training.factory import make_config
 from harvest_bt.policy.features import IMAGE_KEY, MASK_KEY, STATE_KEY
 
-from tiny_lerobot import REPO, make_dataset
-
-
-@pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    return make_dataset(tmp_path_factory.mktemp("act") / "ds")
-
-
-@pytest.fixture(scope="module")
-def meta(dataset):
-    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
-
-    return LeRobotDatasetMetadata(REPO, root=dataset)
+from tiny_lerobot import REPO, dataset, meta  # noqa: F401  (dataset, meta: fixtures)
 
 
 def test_chunked_frames_are_lerobots_items(dataset, meta):

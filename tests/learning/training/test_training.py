@@ -17,19 +17,7 @@ from harvest_bt.learning.training.train import TRAIN_SETTINGS_FILE, train
 from harvest_bt.policy.features import ACTION_KEY, ENV_KEY, IMAGE_KEY, STATE_KEY
 from harvest_bt.policy.lerobot import LeRobotPolicy
 
-from tiny_lerobot import E_T, REPO, RGB, SHAPE, TINY, X_T, make_dataset
-
-
-@pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    return make_dataset(tmp_path_factory.mktemp("act") / "ds")
-
-
-@pytest.fixture(scope="module")
-def meta(dataset):
-    from lerobot.datasets.dataset_metadata import LeRobotDatasetMetadata
-
-    return LeRobotDatasetMetadata(REPO, root=dataset)
+from tiny_lerobot import E_T, REPO, RGB, SHAPE, TINY, X_T, dataset, make_dataset, meta  # noqa: F401  (dataset, meta: fixtures)
 
 
 @pytest.fixture(scope="module")
