@@ -49,7 +49,7 @@ Interrupting (Ctrl-C, SIGTERM) loses only the episode in progress: the dataset i
 :func:`collect` returns with ``interrupted=True``; ``collect(..., resume=True)`` (the default)
 re-opens it and goes on where it stopped.
 
-At ~530 lines this module is a little over the house's 500: the options, one try and the loop over
+At ~510 lines this module is a little over the house's 500: the options, one try and the loop over
 tries are read together (a try's outcome is what the loop logs and keeps); the dataset on disk is
 :mod:`.dataset`, the signal handling :mod:`.interrupts`.
 """
