@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from harvest_bt import blackboard as bbk
+from harvest_bt.method.params import EXECUTION
 from harvest_bt.tree.registry import register_leaf
 from harvest_bt.tree.spec import HarvestBehaviour, ParamInfo
 
@@ -30,7 +31,7 @@ class _MotionLeaf(HarvestBehaviour):
 class ExecuteChunk(_MotionLeaf):
     """Execute the first ``k`` actions of the chunk, one per tick (one control period at f Hz)."""
 
-    PARAMS = {"k": ParamInfo(int, required=False, default_value=50, minimum=1,
+    PARAMS = {"k": ParamInfo(int, required=False, default_value=EXECUTION.k, minimum=1,
                              description="actions executed per query (receding horizon)")}
     READS = bbk.ports(bbk.CHUNK)
     WRITES = bbk.ports(bbk.FAILURE_REASON)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from harvest_bt.method.approach import approach_axis, grasp_orientation
-from harvest_bt.method.params import SCHEDULING
+from harvest_bt.method.params import EXECUTION, SCHEDULING
 from harvest_bt.method.scheduling import pregrasp_position
 from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
 
@@ -39,7 +39,7 @@ class ScriptedDemonstrator:
 
     name = "scripted-demonstrator"
 
-    def __init__(self, chunk_size: int = 100, control_rate: float = 12.0, speed: float = 0.08,
+    def __init__(self, chunk_size: int = 100, control_rate: float = EXECUTION.control_rate, speed: float = 0.08,
                  rot_speed: float = 0.8, final_speed: float = 0.03, slow_zone: float = 0.08,
                  standoff: float = SCHEDULING.standoff, grasp_depth: float = 0.035,
                  align_tolerance: float = 0.01, close_tolerance: float = 0.006, noise: float = 0.0,

@@ -25,6 +25,7 @@ from typing import Any
 import yaml
 
 from harvest_bt.interfaces import Drivers, Policy
+from harvest_bt.method.params import EXECUTION
 
 KEYS = {"description", "backend", "params", "config"}
 
@@ -42,7 +43,8 @@ class Profile:
     params: dict[str, Any] = field(default_factory=dict)
     config: dict[str, Any] = field(default_factory=dict)
 
-    def build(self, seed: int | None = None, *, control_rate: float = 12.0, policy: Policy | None = None) -> Drivers:
+    def build(self, seed: int | None = None, *, control_rate: float = EXECUTION.control_rate,
+              policy: Policy | None = None) -> Drivers:
         """Import the backend and build the drivers (see the module doc for the arguments)."""
         module_name, _, func_name = self.backend.partition(":")
         try:

@@ -23,11 +23,12 @@ from typing import Any
 from harvest_bt.drivers.policies import make_policy
 from harvest_bt.drivers.profiles import Profile, load_profile
 from harvest_bt.interfaces import Drivers, Policy
+from harvest_bt.method.params import EXECUTION
 from harvest_bt.run import RunReport, run_tree
 from harvest_bt.tree.loader import TreeLibrary, default_tree_paths
 
-#: The tree parameter that sets the control rate (Hz), and its value for trees without it.
-CONTROL_RATE_PARAM, DEFAULT_CONTROL_RATE = "control_rate", 12.0
+#: The tree parameter that sets the control rate (Hz); trees without it run at EXECUTION's.
+CONTROL_RATE_PARAM = "control_rate"
 
 
 @dataclass(frozen=True)
@@ -78,7 +79,7 @@ class Session:
     @property
     def control_rate(self) -> float:
         """The control rate (Hz) of the tree's ``control_rate`` parameter."""
-        return float(self.params.get(CONTROL_RATE_PARAM, DEFAULT_CONTROL_RATE))
+        return float(self.params.get(CONTROL_RATE_PARAM, EXECUTION.control_rate))
 
     def build_tree(self):
         """A fresh py_trees tree of :attr:`tree` with the overrides."""

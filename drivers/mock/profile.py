@@ -8,13 +8,14 @@ import numpy as np
 
 from harvest_bt.method.transforms import pose_to_matrix, matrix_to_rotvec
 from harvest_bt.interfaces import Drivers, Policy
+from harvest_bt.method.params import EXECUTION
 
 from .devices import (R_FORWARD, ManualClock, MockArm, MockCamera, MockDetector, MockGripper, MockMotion,
                       MockReferee, ServoPolicy)
 from .scene import MockScene
 
 
-def build(config: dict[str, Any], seed: int | None = None, *, control_rate: float = 12.0,
+def build(config: dict[str, Any], seed: int | None = None, *, control_rate: float = EXECUTION.control_rate,
           policy: Policy | None = None) -> Drivers:
     """Mock drivers on one scripted scene; ``seed`` jitters the fruit positions by up to ±1 cm.
 

@@ -22,6 +22,7 @@ from harvest_bt.motion.config import ArmLimits, load_arm_config
 from harvest_bt.motion.executor import CartesianExecutor
 from harvest_bt.motion.kinematics import ArmKinematics
 from harvest_bt.interfaces import Drivers, Policy
+from harvest_bt.method.params import EXECUTION
 
 from .devices import SimArm, SimCamera, SimClock, SimGripper, SimGroundTruthDetector, SimReferee
 from .generator import GENERATOR_PARAMS, generate_layout
@@ -98,7 +99,7 @@ def bin_configuration(kinematics: ArmKinematics, position) -> np.ndarray:
     return result.q
 
 
-def build(config: dict[str, Any], seed: int | None = None, *, control_rate: float = 12.0,
+def build(config: dict[str, Any], seed: int | None = None, *, control_rate: float = EXECUTION.control_rate,
           policy: Policy | None = None) -> Drivers:
     """The MuJoCo canopy with the sim arm, gripper, camera, ground-truth detector and referee.
 

@@ -48,6 +48,16 @@ class PersistenceParams:
     T_max: int = 5
 
 
+@dataclass(frozen=True)
+class ExecutionParams:
+    """Policy execution (paper): the control and observation rate f (Hz; one action per period, the
+    drivers and the policy run at it) and the actions k executed per policy query."""
+
+    control_rate: float = 12.0
+    k: int = 50
+
+
 PERCEPTION = PerceptionParams()
 SCHEDULING = SchedulingParams()
 PERSISTENCE = PersistenceParams()
+EXECUTION = ExecutionParams()

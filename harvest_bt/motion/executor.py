@@ -41,6 +41,7 @@ from typing import NamedTuple
 import numpy as np
 
 from harvest_bt.interfaces import DONE, RUNNING, Arm, Gripper, MotionStatus
+from harvest_bt.method.params import EXECUTION
 from harvest_bt.method.transforms import apply_action, matrix_to_rotvec, rotvec_to_matrix
 
 from .config import ArmLimits, load_arm_config
@@ -124,7 +125,7 @@ class CartesianExecutor:
     def __init__(self, kinematics: ArmKinematics, arm: Arm, gripper: Gripper, limits: ArmLimits, *,
                  named_poses: Mapping[str, np.ndarray], workspace: tuple[np.ndarray, np.ndarray],
                  named_configurations: Mapping[str, np.ndarray] | None = None,
-                 control_rate: float = 12.0, max_step_translation: float = 0.02, max_step_rotation: float = 0.15,
+                 control_rate: float = EXECUTION.control_rate, max_step_translation: float = 0.02, max_step_rotation: float = 0.15,
                  move_speed: float = 0.25, move_rot_speed: float = 1.0, move_ramp_time: float = 0.25,
                  resync_tolerance: float = 0.1) -> None:
         """``limits`` must be the kinematics' URDF limits plus arm.yaml's (``ArmLimits.from_config``).

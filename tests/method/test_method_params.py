@@ -9,14 +9,14 @@ from pathlib import Path
 import yaml
 
 import harvest_bt.trees
-from harvest_bt.method.params import PERCEPTION, PERSISTENCE, SCHEDULING
+from harvest_bt.method.params import EXECUTION, PERCEPTION, PERSISTENCE, SCHEDULING
 
 #: params.yaml's name for an owner's field where the two differ (W is eq. 5's window)
 YAML_NAMES = {"W": "window"}
 
 
 def _owned() -> dict[str, object]:
-    return {f.name: getattr(owner, f.name) for owner in (PERCEPTION, SCHEDULING, PERSISTENCE) for f in fields(owner)}
+    return {f.name: getattr(owner, f.name) for owner in (PERCEPTION, SCHEDULING, PERSISTENCE, EXECUTION) for f in fields(owner)}
 
 
 def test_every_method_parameter_in_params_yaml_equals_its_python_owner():

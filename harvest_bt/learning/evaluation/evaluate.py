@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from harvest_bt.drivers.sim import presets as sim_layouts
+from harvest_bt.method.params import EXECUTION
 from harvest_bt.metrics import summarise
 
 from .tables import seed_text, table1_markdown, write_tables, write_text_atomic
@@ -292,7 +293,7 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     settings = {"cases": cases, "seed": seed_value, "tree": tree, "profile": base_profile.name,
                 "max_rounds": max_rounds, "layouts": list(layouts), "overrides": _jsonable(overrides),
                 "methods": {n: results[n].spec for n in methods}}
-    executed = int(session.params.get("k", 50))
+    executed = int(session.params.get("k", EXECUTION.k))
     query_records: dict[str, list[dict[str, Any]]] = {name: [] for name in methods}
     report = EvalReport(methods=results, cases=cases, seed=seed_value, out_dir=out_dir)
 
