@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from harvest_bt import blackboard as bbk
+from harvest_bt.interfaces import FrameError
 from harvest_bt.method.candidates import build_candidates
 from harvest_bt.method.params import PERCEPTION
 from harvest_bt.tree.registry import register_leaf
@@ -17,7 +18,8 @@ from .common import Status, fail
 class Detect(HarvestBehaviour):
     """Capture an RGB-D frame, stamp it with the camera pose T_C^B (eq. 6) and run the detector (eq. 4).
 
-    FAILURE when the camera loses the frame or the detector returns something unusable.
+    FAILURE when the camera loses the frame or the detector cannot use it
+    (:class:`~harvest_bt.interfaces.FrameError`: a frame of the wrong shape or dtype).
     """
 
     WRITES = bbk.ports(bbk.FRAME, bbk.DETECTIONS, bbk.FAILURE_REASON)
@@ -28,7 +30,10 @@ class Detect(HarvestBehaviour):
         if frame is None:
             return fail(self, "lost frame: the camera returned no image")
         frame.T_BC = np.asarray(self.drivers.motion.camera_pose(), float)
-        detections = self.drivers.detector.detect(frame)
+        try:
+            detections = self.drivers.detector.detect(frame)
+        except FrameError as err:
+            return fail(self, f"bad frame: {err}")
         self.write(bbk.FRAME, frame)
         self.write(bbk.DETECTIONS, list(detections))
         self.feedback_message = f"{len(detections)} detections"

@@ -26,6 +26,11 @@ class Clock(Protocol):
     def now(self) -> float: ...
 
 
+class FrameError(ValueError):
+    """A frame a driver cannot use (an image of the wrong shape or dtype, depth that does not fit
+    it). The Detect leaf fails with it as with a lost frame, so the tree's recovery takes over."""
+
+
 @runtime_checkable
 class Camera(Protocol):
     """An RGB-D camera; ``capture`` returns None when a frame is lost."""
@@ -78,7 +83,8 @@ class Gripper(Protocol):
 
 @runtime_checkable
 class Detector(Protocol):
-    """Instance segmentation with a harvest-point keypoint: eq. (4)'s {(M_i, u_i, c_i)}."""
+    """Instance segmentation with a harvest-point keypoint: eq. (4)'s {(M_i, u_i, c_i)}; a frame it
+    cannot use raises :class:`FrameError`."""
 
     def detect(self, frame: RGBDFrame) -> list[Detection]: ...
 

@@ -56,6 +56,7 @@ from harvest_bt.motion.kinematics import gripper_joints
 
 from .home import home_q
 from .layout import Layout, leaf_mass
+from .appearance import DEFAULT_SKY, Appearance
 from .render import CameraConfig
 
 #: Collision bits.
@@ -106,6 +107,9 @@ class CanopyModel:
             for the shipped one; it names the URDF, the arm joints, the gripper joint and its travel.
         timestep: physics step (s). 0.002 is the tested value.
         camera: the wrist camera's intrinsics and noise (:class:`~.render.CameraConfig`).
+        appearance: a randomised look (:class:`~.appearance.Appearance`: light, sky, colours, fruit
+            elongation), or None for the default one. Sizes are the layout's: pass the layout of
+            :func:`~.appearance.randomised_layout`.
 
     Attributes a caller reads: ``model`` (:class:`mujoco.MjModel`), ``spec``, ``layout``,
     ``camera_config``, ``arm_config``, ``urdf``, ``arm_joint_names``, ``gripper_joint``,
@@ -116,8 +120,9 @@ class CanopyModel:
     """
 
     def __init__(self, layout: Layout, arm_config: ArmConfig | str | Path | None = None, timestep: float = 0.002,
-                 camera: CameraConfig | None = None) -> None:
+                 camera: CameraConfig | None = None, appearance: Appearance | None = None) -> None:
         self.layout = layout
+        self.appearance = appearance
         self.camera_config = camera if camera is not None else CameraConfig()
         config = arm_config if isinstance(arm_config, ArmConfig) else load_arm_config(arm_config)
         self.arm_config = config
@@ -148,19 +153,22 @@ class CanopyModel:
         spec.stat.center = [0.5, 0.0, 0.5]
         vis.map.znear = 0.01 / spec.stat.extent   # GL near plane 1 cm: the camera's own housing is culled
         vis.map.zfar = 4.0 / spec.stat.extent     # GL far plane 4 m, beyond the camera's range
-        vis.headlight.ambient = [0.35, 0.35, 0.35]
-        vis.headlight.diffuse = [0.45, 0.45, 0.45]
+        look = self.appearance
+        vis.headlight.ambient = list(look.headlight_ambient) if look else [0.35, 0.35, 0.35]
+        vis.headlight.diffuse = list(look.headlight_diffuse) if look else [0.45, 0.45, 0.45]
         vis.headlight.specular = [0.05, 0.05, 0.05]
 
+        sky = (look.sky_rgb1, look.sky_rgb2) if look else DEFAULT_SKY
         spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
-                         builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.78, 0.84, 0.90],
-                         rgb2=[0.95, 0.95, 0.93], width=64, height=64)
+                         builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=list(sky[0]),
+                         rgb2=list(sky[1]), width=64, height=64)
         wb = spec.worldbody
         wb.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, pos=[0.0, 0.0, 3.0],
-                     dir=[0.35, 0.15, -1.0], diffuse=[0.55, 0.55, 0.52], specular=[0.1, 0.1, 0.1],
+                     dir=list(look.sun_dir) if look else [0.35, 0.15, -1.0],
+                     diffuse=list(look.sun_diffuse) if look else [0.55, 0.55, 0.52], specular=[0.1, 0.1, 0.1],
                      castshadow=False)
         wb.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3.0, 3.0, 0.05],
-                    rgba=[0.55, 0.55, 0.52, 1.0], contype=STATIC_BIT, conaffinity=ARM_BIT | FRUIT_BIT,
+                    rgba=list(look.floor_rgba) if look else [0.55, 0.55, 0.52, 1.0], contype=STATIC_BIT, conaffinity=ARM_BIT | FRUIT_BIT,
                     friction=[0.8, 0.005, 0.0001])
 
         self._configure_arm(spec)
@@ -257,7 +265,8 @@ class CanopyModel:
 
     def _add_tree(self, spec: mujoco.MjSpec) -> None:
         wb = spec.worldbody
-        bark = [0.40, 0.27, 0.15, 1.0]
+        look = self.appearance
+        bark = list(look.bark_rgba) if look else [0.40, 0.27, 0.15, 1.0]
         static = dict(contype=STATIC_BIT, conaffinity=ARM_BIT | FRUIT_BIT, friction=[0.8, 0.005, 0.0001])
         t = self.layout.trunk
         wb.add_geom(name="trunk", type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[*t.p0, *t.p1], size=[t.radius, 0, 0],
@@ -289,16 +298,22 @@ class CanopyModel:
                 jj.limited = mujoco.mjtLimited.mjLIMITED_TRUE
             body.add_geom(name=f"leaf_{i}", type=mujoco.mjtGeom.mjGEOM_ELLIPSOID,
                           size=[length / 2, width / 2, thick / 2], pos=[length / 2, 0.0, 0.0],
-                          mass=leaf_mass(leaf.size), rgba=list(_leaf_rgba(i)), contype=LEAF_BIT,
+                          mass=leaf_mass(leaf.size),
+                          rgba=list(look.leaf_rgba[i] if look and i < len(look.leaf_rgba) else _leaf_rgba(i)), contype=LEAF_BIT,
                           conaffinity=ARM_BIT | FRUIT_BIT, friction=[0.5, 0.005, 0.0001])
 
     def _add_fruits(self, spec: mujoco.MjSpec) -> None:
         wb = spec.worldbody
+        look = self.appearance
         for f in self.layout.fruits:
             body = wb.add_body(name=f"fruit_{f.id}", pos=list(f.centre))
             body.add_freejoint(name=f"fruit_{f.id}_free")
-            body.add_geom(name=f"fruit_{f.id}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[f.radius, 0, 0],
-                          mass=FRUIT_MASS, rgba=list(FRUIT_RGBA), contype=FRUIT_BIT,
+            elongation = look.fruit_elongation.get(f.id, 1.0) if look else 1.0
+            shape = (dict(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[f.radius, 0, 0]) if elongation == 1.0 else
+                     dict(type=mujoco.mjtGeom.mjGEOM_ELLIPSOID, size=[f.radius, f.radius, f.radius * elongation]))
+            body.add_geom(name=f"fruit_{f.id}", **shape,
+                          mass=FRUIT_MASS, rgba=list(look.fruit_rgba.get(f.id, FRUIT_RGBA) if look else FRUIT_RGBA),
+                          contype=FRUIT_BIT,
                           conaffinity=ARM_BIT | FRUIT_BIT | LEAF_BIT | STATIC_BIT, condim=4,
                           friction=list(_FRUIT_FRICTION))
             anchor_rel = np.asarray(f.stem_anchor) - np.asarray(f.centre)

@@ -194,7 +194,8 @@ class SimReferee:
         orientation (tool z on the axis, fingers opening horizontally); ``tool_axis_deg``, the tool
         z axis's angle to the approach axis alone; ``gripper_opening`` (1 open, 0 closed)."""
         w, i = self.world, self.target
-        P = annotated_harvest_point(w.fruit_centre(i), w.fruit_radius(i), w.fruit_stem_anchor(i))
+        P = annotated_harvest_point(w.fruit_centre(i), w.fruit_radius(i), w.fruit_stem_anchor(i),
+                                    body=w.fruit_body_axes(i))
         F = approach_frame(P)
         T = w.tcp_pose()
         R = T[:3, :3]

@@ -28,7 +28,8 @@ HARVEST_POINT_ELEVATION = math.radians(15.0)
 
 
 def annotated_harvest_point(centre: ArrayLike, radius: float, stem_anchor: ArrayLike,
-                            elevation: float = HARVEST_POINT_ELEVATION) -> np.ndarray:
+                            elevation: float = HARVEST_POINT_ELEVATION,
+                            body: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """The annotated harvest point (3-D, B): where a gripper approaching from the robot can close on
     the fruit body clear of the peduncle and the branch.
 
@@ -40,14 +41,35 @@ def annotated_harvest_point(centre: ArrayLike, radius: float, stem_anchor: Array
     stem. A gripper whose fingers close horizontally there grips the widest part of the body while
     the peduncle and the branch stay above its fingers. The layout generator places fruits by it
     too (reach and visibility of this point).
+
+    ``body``: (semi-axes, R_B) of an ellipsoidal fruit (a randomised look,
+    :meth:`~.world.SimWorld.fruit_body_axes`); the point is then where that direction leaves the
+    ellipsoid. None or three equal semi-axes: the sphere of ``radius``.
     """
     c = np.asarray(centre, float)
     h = -approach_axis(c)
     s = np.asarray(stem_anchor, float) - c
     ns = np.linalg.norm(s)
     s = s / ns if ns > 1e-9 else np.array([0.0, 0.0, 1.0])
-    u = math.cos(elevation) * h - math.sin(elevation) * s
-    return c + float(radius) * unit(u)
+    u = unit(math.cos(elevation) * h - math.sin(elevation) * s)
+    return c + _surface_distance(u, radius, body) * u
+
+
+def _surface_distance(direction: np.ndarray, radius: float, body: tuple[np.ndarray, np.ndarray] | None) -> float:
+    """Distance from the centre to the body's surface along the unit ``direction``."""
+    if body is None or np.ptp(body[0]) == 0.0:
+        return float(radius)
+    axes, R = body
+    return float(1.0 / np.linalg.norm((R.T @ direction) / axes))
+
+
+def surface_normal(point: np.ndarray, centre: np.ndarray, body: tuple[np.ndarray, np.ndarray] | None) -> np.ndarray:
+    """Outward unit normal of the fruit's body at a surface ``point`` (sphere or ellipsoid)."""
+    d = np.asarray(point, float) - np.asarray(centre, float)
+    if body is None or np.ptp(body[0]) == 0.0:
+        return unit(d)
+    axes, R = body
+    return unit(R @ ((R.T @ d) / axes ** 2))
 
 
 @dataclass
@@ -166,14 +188,15 @@ def ground_truth(world, render_output, min_pixels: int = 1, use_sensor_depth: bo
         anchor = world.fruit_stem_anchor(fid)
         disc = projected_disc((centre - t) @ R, radius, K, shape)
         n_disc = int(np.count_nonzero(disc))
-        hp = annotated_harvest_point(centre, radius, anchor)
+        body = world.fruit_body_axes(fid)
+        hp = annotated_harvest_point(centre, radius, anchor, body=body)
         uv, z = project_points(hp, K, T_BC)
         uv = uv[0]
         visible = False
         if z[0] > 0 and np.all(np.isfinite(uv)):
             ui, vi = int(math.floor(uv[0] + 0.5)), int(math.floor(uv[1] + 0.5))
             if 0 <= vi < shape[0] and 0 <= ui < shape[1] and mask[vi, ui]:
-                normal = (hp - centre) / radius
+                normal = surface_normal(hp, centre, body)
                 visible = bool(normal @ (cam_pos - hp) > 0)
         z_med = mask_median_depth(depth, mask)
         if z_med is None:

@@ -4,9 +4,11 @@
 seed and no layout, a layout is generated from the seed), ``layout_params`` (without a preset: the
 generator's arguments for that layout, :data:`~.generator.GENERATOR_PARAMS`), ``layout_variant`` (0: the preset itself;
 n ≥ 1: another layout of the preset's kind, :func:`~.presets.preset_variant`), ``timestep``, ``servo_rate``, ``camera``
-(:class:`~.render.CameraConfig` fields), ``detector`` (:class:`~.devices.SimGroundTruthDetector`
-options), ``lost_frame_rate``, ``policy`` (``type: act`` with a ``checkpoint``, or ``type: demonstrator``),
-``demonstrator`` (:class:`~harvest_bt.drivers.demonstrator.ScriptedDemonstrator` options), ``motion``
+(:class:`~.render.CameraConfig` fields), ``detector`` (``type: learned`` with a ``checkpoint``, or
+``type: ground_truth`` with :class:`~.devices.SimGroundTruthDetector` options: :mod:`harvest_bt.drivers.detectors`), ``lost_frame_rate``, ``policy`` (``type: act`` with a ``checkpoint``, or ``type: demonstrator``),
+``demonstrator`` (:class:`~harvest_bt.drivers.demonstrator.ScriptedDemonstrator` options), ``appearance``
+(a randomised look: ``seed`` and :class:`~.appearance.AppearanceRanges` entries; absent: the default
+look), ``motion``
 (:class:`~harvest_bt.motion.executor.CartesianExecutor` options), ``bin_pose``.
 """
 
@@ -17,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from harvest_bt.drivers.detectors import make_sim_detector
 from harvest_bt.drivers.policies import make_policy
 from harvest_bt.motion.config import ArmLimits, load_arm_config
 from harvest_bt.motion.executor import CartesianExecutor
@@ -24,7 +27,8 @@ from harvest_bt.motion.kinematics import ArmKinematics
 from harvest_bt.interfaces import Drivers, Policy
 from harvest_bt.method.params import EXECUTION
 
-from .devices import SimArm, SimCamera, SimClock, SimGripper, SimGroundTruthDetector, SimReferee
+from .appearance import appearance_from_config, randomised_layout
+from .devices import SimArm, SimCamera, SimClock, SimGripper, SimReferee
 from .generator import GENERATOR_PARAMS, generate_layout
 from .home import home_q
 from .presets import list_layouts, preset_variant
@@ -107,13 +111,18 @@ def build(config: dict[str, Any], seed: int | None = None, *, control_rate: floa
     the config's ``policy`` names (a checkpoint loaded once for many runs)."""
     noise_seed = 0 if seed is None else int(seed)
     camera_config = CameraConfig(**_options(CameraConfig, dict(config.get("camera", {}), seed=noise_seed), "camera"))
-    world = SimWorld(select_layout(config, seed), timestep=float(config.get("timestep", 1.0 / 480.0)),
-                     camera=camera_config, seed=noise_seed)
+    layout = select_layout(config, seed)
+    appearance = effects = None
+    if config.get("appearance") is not None:
+        appearance, effects = appearance_from_config(config["appearance"], layout, noise_seed)
+        layout = randomised_layout(layout, appearance)
+    world = SimWorld(layout, timestep=float(config.get("timestep", 1.0 / 480.0)),
+                     camera=camera_config, seed=noise_seed, appearance=appearance)
     arm = SimArm(world, servo_rate=float(config.get("servo_rate", 120.0)))
     gripper = SimGripper(world)
-    renderer = SimRenderer(world, camera_config)
+    renderer = SimRenderer(world, camera_config, image_effects=effects)
     camera = SimCamera(renderer, lost_frame_rate=float(config.get("lost_frame_rate", 0.0)), seed=noise_seed + 1)
-    detector = SimGroundTruthDetector(world, camera, seed=noise_seed + 2, **config.get("detector", {}))
+    detector = make_sim_detector(config.get("detector"), world, camera, noise_seed + 2)
     arm_config = load_arm_config()
     kinematics = ArmKinematics.from_urdf(arm_config.urdf, arm_config.arm_joints)
     motion = CartesianExecutor(kinematics, arm, gripper, ArmLimits.from_config(arm_config, kinematics),

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -92,10 +93,13 @@ class SimRenderer:
     ``camera_config`` defaults to the world's. A config with other intrinsics is written into the
     model's camera (the world has one wrist camera: the last renderer built sets it). One
     :class:`mujoco.Renderer` is created and reused; call :meth:`close` (or use as a context manager)
-    to free its GL context.
+    to free its GL context. ``image_effects``, a callable on the colour image (uint8 H×W×3 → the
+    same), makes the colour pass look like another camera's (:class:`~.appearance.ImageEffects`:
+    exposure, white balance, blur, noise); it draws from its own generator, not the depth noise's.
     """
 
-    def __init__(self, world, camera_config: CameraConfig | None = None):
+    def __init__(self, world, camera_config: CameraConfig | None = None,
+                 image_effects: Callable[[np.ndarray], np.ndarray] | None = None):
         _check_gl_backend()
         import mujoco
 
@@ -115,6 +119,7 @@ class SimRenderer:
         m.cam_fovy[cam] = cfg.fovy
         self.renderer = mujoco.Renderer(m, height=cfg.height, width=cfg.width)
         self.rng = np.random.default_rng(cfg.seed)
+        self.image_effects = image_effects
         self._fruit_lut = world.geom_fruit_id.astype(np.int32)
         self._leaf_lut = world.leaf_geom_mask.copy()
         self._kernel = None
@@ -142,7 +147,8 @@ class SimRenderer:
         no depth or segmentation pass, no noise drawn: for recorders that need the view at every
         control step without changing the run."""
         self.renderer.update_scene(self.world.data, camera=self.world.camera_id)
-        return self.renderer.render()
+        rgb = self.renderer.render()
+        return self.image_effects(rgb) if self.image_effects is not None else rgb
 
     def fruit_segmentation(self) -> np.ndarray:
         """The segmentation pass alone of the current state (H×W int32: fruit id, −1 elsewhere), as
@@ -166,6 +172,8 @@ class SimRenderer:
         world, r, cfg = self.world, self.renderer, self.config
         r.update_scene(world.data, camera=world.camera_id)
         rgb = r.render().copy()
+        if self.image_effects is not None:
+            rgb = self.image_effects(rgb)
         r.enable_depth_rendering()
         depth_gl = r.render()
         r.disable_depth_rendering()

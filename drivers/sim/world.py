@@ -31,6 +31,7 @@ from harvest_bt.motion.config import ArmConfig
 from .assembly import BIN_CENTRE, BIN_INNER_HALF, BIN_RIM, CanopyModel
 from .home import home_q
 from .layout import Layout
+from .appearance import Appearance
 from .render import CameraConfig
 
 
@@ -59,7 +60,7 @@ class SimWorld(CanopyModel):
     """The MuJoCo canopy for one layout: step, read and reset it.
 
     Args:
-        layout, arm_config, timestep, camera: as :class:`~.assembly.CanopyModel`.
+        layout, arm_config, timestep, camera, appearance: as :class:`~.assembly.CanopyModel`.
         seed: seeds the world's RNG (``self.rng``), for callers that want world-level randomness.
         initial_q: arm configuration at reset (default :func:`~.home.home_q`); the gripper starts open.
         magnet_tau: time constant (s) of the low-pass filter on the weld force before it is compared
@@ -68,8 +69,8 @@ class SimWorld(CanopyModel):
 
     def __init__(self, layout: Layout, arm_config: ArmConfig | str | Path | None = None, timestep: float = 0.002,
                  camera: CameraConfig | None = None, seed: int = 0, initial_q: ArrayLike | None = None,
-                 magnet_tau: float = 0.01) -> None:
-        super().__init__(layout, arm_config, timestep, camera)
+                 magnet_tau: float = 0.01, appearance: Appearance | None = None) -> None:
+        super().__init__(layout, arm_config, timestep, camera, appearance)
         self.seed = int(seed)
         self.rng = np.random.default_rng(seed)
         self.magnet_tau = float(magnet_tau)
@@ -304,6 +305,14 @@ class SimWorld(CanopyModel):
     def fruit_radius(self, fruit_id: int) -> float:
         """The fruit's radius (m)."""
         return float(self._fruit_spec[fruit_id].radius)
+
+    def fruit_body_axes(self, fruit_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """(semi-axes (3, m), orientation R_B (3×3)) of the fruit's body: a sphere's three semi-axes
+        are its radius; a randomised look (:mod:`.appearance`) may make it an ellipsoid."""
+        radius = self.fruit_radius(fruit_id)
+        elongation = self.appearance.fruit_elongation.get(fruit_id, 1.0) if self.appearance else 1.0
+        b = self._fruit_body[fruit_id]
+        return np.array([radius, radius, radius * elongation]), self.data.xmat[b].reshape(3, 3).copy()
 
     def fruit_stem_anchor(self, fruit_id: int) -> np.ndarray:
         """Where the stem meets the branch; moves with the fruit once it is off the magnet."""

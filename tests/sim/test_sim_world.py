@@ -352,6 +352,9 @@ class _StubWorld:
     def fruit_stem_anchor(self, fruit_id):
         return np.array([0.6, 0.0, 0.6])  # straight above: P is 15° below the equator, towards the base
 
+    def fruit_body_axes(self, fruit_id):
+        return np.full(3, 0.04), np.eye(3)  # a sphere
+
     def tcp_pose(self):
         return self.tcp
 

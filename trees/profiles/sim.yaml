@@ -7,7 +7,7 @@ config:
   servo_rate: 120.0         # Hz, Ruckig-smoothed joint setpoints
   camera: {width: 640, height: 480, fx: 386.0, fy: 386.0, cx: 320.0, cy: 240.0, near: 0.07, far: 1.5,
            depth_noise: 0.001, edge_holes: 2}
-  detector: {pixel_noise: 1.0, confidence: 0.95, confidence_noise: 0.02, dropout: 0.05, min_pixels: 150}
+  detector: {type: ground_truth, pixel_noise: 1.0, confidence: 0.95, confidence_noise: 0.02, dropout: 0.05, min_pixels: 150}
   lost_frame_rate: 0.0
   policy: {type: act, checkpoint: "shipped:hp-act"}   # harvest_bt/models/hp-act (MODEL_CARD.md); or {type: demonstrator}
   demonstrator: {speed: 0.08, noise: 0.0, rot_speed: 0.2, turn_zone: 0.08}  # the scripted demonstrator's options

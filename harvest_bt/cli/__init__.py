@@ -15,11 +15,8 @@ from typing import Any
 
 import yaml
 
-EXIT_FAULT, EXIT_USAGE = 1, 2
-
-
-class UsageError(Exception):
-    """A one-line complaint about the command's input."""
+from .common import EXIT_FAULT, EXIT_USAGE, UsageError
+from .detector import add_detector_commands
 
 
 def _library(extra: list[str] | None):
@@ -444,6 +441,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also log every policy query beside the scripted demonstrator's chunk from the same state "
                         "(METHOD/queries.jsonl) and each method's lateral gain (eval.json)")
     p.set_defaults(func=cmd_eval)
+    add_detector_commands(sub)
     return parser
 
 

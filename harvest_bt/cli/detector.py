@@ -1,0 +1,154 @@
+"""The detector's commands: ``render-frames``, ``train-detector``, ``export-detector`` and
+``eval-detector`` (docs/design.md §12)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from .common import EXIT_FAULT, UsageError
+
+
+def cmd_render_frames(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from harvest_bt.learning.detection.frames import FrameOptions, render_frames
+
+    options = FrameOptions()
+    if args.frames_per_canopy is not None:
+        if args.frames_per_canopy < 1:
+            raise UsageError(f"--frames-per-canopy must be ≥ 1, got {args.frames_per_canopy}")
+        options = replace(options, frames_per_canopy=args.frames_per_canopy)
+    if args.seed < 0:
+        raise UsageError(f"--seed must be ≥ 0, got {args.seed}")
+    try:
+        summary = render_frames(Path(args.out), args.frames, seed=args.seed, options=options, profile=args.profile,
+                                overwrite=args.overwrite)
+    except KeyboardInterrupt:
+        print(f"interrupted: the finished canopies are kept in {args.out}; run the same command to go on")
+        return 130
+    except (FileNotFoundError, ValueError) as err:
+        raise UsageError(str(err)) from err
+    if summary.get("resumed") and "annotations" not in summary:
+        print(f"{args.out} is complete already ({args.frames} frames)")
+    else:
+        print(f"wrote {summary['frames']} frames, {summary['annotations']} fruits, to {args.out}/coco.json "
+              f"({summary['wall_s']:.0f} s)")
+    return 0
+
+
+def cmd_train_detector(args: argparse.Namespace) -> int:
+    from harvest_bt.detection.checkpoints import DetectorCheckpointError
+    from harvest_bt.detection.model import config_for
+    from harvest_bt.learning.detection.coco import CocoError
+    from harvest_bt.learning.detection.train import TrainOptions, train_detector
+
+    try:
+        defaults = TrainOptions()
+        options = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr if args.lr is not None else defaults.lr,
+                               save_every=args.save_every, eval_every=args.eval_every, seed=args.seed)
+        result = train_detector(args.coco, args.images, args.out, config=config_for(args.backbone), options=options,
+                                val=args.val, val_images=args.val_images, resume=args.resume, init_from=args.init_from,
+                                allow_missing_keypoints=args.allow_missing_keypoints)
+    except (CocoError, DetectorCheckpointError, FloatingPointError, ValueError) as err:
+        raise UsageError(str(err)) from err
+    state = "interrupted at" if result["interrupted"] else "finished at"
+    val = result["val"]
+    figures = "" if not val else (f"; validation: mask AP {val['mask_ap']:.3f}, AP50 {val['mask_ap50']:.3f}, "
+                                  f"harvest point {val['hp_error_px_median'] if val['hp_error_px_median'] is not None else float('nan'):.1f} px")
+    print(f"train-detector {state} step {result['step']}/{result['steps']} ({result['wall_s']:.0f} s){figures}; "
+          f"checkpoints in {args.out}/ (best/, model/, state.pt)")
+    return 130 if result["interrupted"] else 0
+
+
+def cmd_export_detector(args: argparse.Namespace) -> int:
+    from harvest_bt.detection.checkpoints import DetectorCheckpointError, load_detector, resolve_detector, save_detector
+
+    try:
+        source = resolve_detector(args.checkpoint)
+        model, config, meta = load_detector(source)
+        out = Path(args.out)
+        if out.resolve() == source.resolve():
+            raise UsageError("export-detector: --out must be another folder than the checkpoint")
+        save_detector(model, config, out, training={**meta.get("training", {}), "exported_from": str(source)},
+                      dtype=args.dtype)
+    except (DetectorCheckpointError, OSError) as err:
+        raise UsageError(str(err)) from err
+    size = (out / "model.safetensors").stat().st_size / 1e6
+    print(f"wrote {out} ({args.dtype} weights, {size:.1f} MB)")
+    return 0
+
+
+def cmd_eval_detector(args: argparse.Namespace) -> int:
+    from harvest_bt.detection.checkpoints import DetectorCheckpointError, load_detector, resolve_detector
+    from harvest_bt.learning.detection.coco import CocoError, load_coco
+    from harvest_bt.learning.detection.metrics import evaluate_detector
+    from harvest_bt.learning.detection.report import write_report
+
+    try:
+        model, _config, _meta = load_detector(args.checkpoint)
+        data = load_coco(args.coco, args.images, allow_missing_keypoints=True)
+        evaluation, predictions = evaluate_detector(model, data, c_min=args.c_min, max_images=args.max_images,
+                                                    progress=True, keep_predictions=True)
+    except (CocoError, DetectorCheckpointError) as err:
+        raise UsageError(str(err)) from err
+    summary = {"checkpoint": str(resolve_detector(args.checkpoint)), "coco": str(args.coco), **evaluation.summary()}
+    paths = write_report(Path(args.out), summary, f"Detector {args.checkpoint} on {args.coco}", predictions,
+                         args.figure_frames, args.c_min)
+    print(Path(paths[1]).read_text().split("\n\n", 1)[1].rstrip())
+    print(f"wrote {', '.join(str(p) for p in paths)}")
+    return 0 if summary["fruits"] else EXIT_FAULT
+
+
+def add_detector_commands(sub) -> None:
+    """Register the four commands on the CLI's subparsers."""
+    from harvest_bt.detection.model import BACKBONES
+    from harvest_bt.method.params import PERCEPTION
+
+    p = sub.add_parser("render-frames", help="render annotated wrist-camera frames of the sim canopy (COCO)")
+    p.add_argument("--frames", type=int, required=True, help="how many frames")
+    p.add_argument("--out", required=True, help="dataset folder (coco.json, images/, depth/); resumed when re-run")
+    p.add_argument("--seed", type=int, default=0, help="picks the canopies: give train, validation and test other seeds")
+    p.add_argument("--frames-per-canopy", type=int, default=None, help="views per canopy (default 6)")
+    p.add_argument("--profile", default="sim", help="the sim driver profile the canopies are built with")
+    p.add_argument("--overwrite", action="store_true", help="start --out again when it holds other settings")
+    p.set_defaults(func=cmd_render_frames)
+
+    p = sub.add_parser("train-detector", help="train the Mask R-CNN + harvest-point detector on COCO frames")
+    p.add_argument("--coco", required=True, help="training COCO file (render-frames, CVAT, Label Studio)")
+    p.add_argument("--images", help="folder the file's image names are relative to (default: the file's folder)")
+    p.add_argument("--val", help="validation COCO file (other canopies); picks best/")
+    p.add_argument("--val-images", help="folder of the validation images (default: the file's folder)")
+    p.add_argument("--backbone", choices=sorted(BACKBONES), default="mobilenet_v3_large_fpn",
+                   help="mobilenet_v3_large_fpn (CPU-sized, shipped), resnet18_fpn, resnet50_fpn (the paper's)")
+    p.add_argument("--out", required=True, help="run folder (state.pt, model/, best/, log.jsonl)")
+    p.add_argument("--steps", type=int, default=8000)
+    p.add_argument("--batch-size", type=int, default=4)
+    p.add_argument("--lr", type=float, default=None, help="peak learning rate (default 5e-4)")
+    p.add_argument("--save-every", type=int, default=200, help="steps between saves")
+    p.add_argument("--eval-every", type=int, default=1000, help="steps between validations")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--resume", action="store_true", help="continue the run in --out exactly where it stopped")
+    p.add_argument("--init-from", metavar="CKPT",
+                   help="start from these weights: shipped:NAME, a detector checkpoint, or a weights file on disk "
+                        "(e.g. torchvision's COCO Mask R-CNN .pth); nothing is downloaded")
+    p.add_argument("--allow-missing-keypoints", action="store_true",
+                   help="keep fruits without a harvest_point keypoint for the mask and box losses only")
+    p.set_defaults(func=cmd_train_detector)
+
+    p = sub.add_parser("export-detector", help="write a compact (fp16) copy of a detector checkpoint, for shipping")
+    p.add_argument("checkpoint", help="a detector checkpoint folder, a train-detector run folder or shipped:NAME")
+    p.add_argument("--out", required=True)
+    p.add_argument("--dtype", choices=("float16", "float32"), default="float16")
+    p.set_defaults(func=cmd_export_detector)
+
+    p = sub.add_parser("eval-detector", help="mask AP, harvest-point error (px, mm), recall by occlusion")
+    p.add_argument("checkpoint", help="a detector checkpoint folder, a train-detector run folder or shipped:NAME")
+    p.add_argument("--coco", required=True, help="annotated frames (COCO)")
+    p.add_argument("--images", help="folder of the images (default: the file's folder)")
+    p.add_argument("--out", required=True, help="folder for detector_eval.json/.md and predictions.png")
+    p.add_argument("--c-min", type=float, default=PERCEPTION.c_min, help="confidence floor for recall and precision (the tree's c_min)")
+    p.add_argument("--max-images", type=int, default=None)
+    p.add_argument("--figure-frames", type=int, default=8, help="frames in predictions.png")
+    p.set_defaults(func=cmd_eval_detector)
+

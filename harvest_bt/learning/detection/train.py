@@ -1,0 +1,309 @@
+"""``train-detector``: the Mask R-CNN + harvest-point network trained on a COCO dataset, from scratch,
+from the project's weights, or from weights a user has on disk (docs/design.md §12).
+
+A run's folder ``OUT``:
+
+- ``run.json``: what it trains on and with (dataset files and sizes, the network's config, the options);
+- ``state.pt``: the whole training state at the last save (weights, optimiser, step, RNG, best score),
+  written atomically every ``save_every`` steps and when the run is stopped (Ctrl-C, SIGTERM);
+  ``--resume`` continues from it and repeats exactly what an unbroken run would have done (the batch
+  order and the flips are functions of (seed, step), the RNG state is restored);
+- ``model/``: the latest weights as a detector checkpoint; ``best/``: the best on the validation
+  set so far (score: mask AP − 0.02 × median harvest-point error in px, so 5 px of keypoint error
+  costs 0.1 of AP); with no validation set ``best/`` is the last;
+- ``log.jsonl``: the losses every ``log_every`` steps and the validation figures every ``eval_every``.
+
+Schedule: AdamW, a linear warm-up of ``warmup`` steps, then a cosine decay to ``final_lr_fraction``
+of the rate; gradients clipped to norm ``clip_norm``. The warm-up matters: the backbone's BatchNorm
+starts from random statistics (docs/design.md §10).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from harvest_bt.detection.checkpoints import DetectorCheckpointError, load_detector, save_detector
+from harvest_bt.detection.model import DetectorConfig, build_model
+
+from ..collection.interrupts import interrupts_deferred, sigterm_as_interrupt
+from .coco import CocoSet, load_coco
+from .data import BatchOrder, batches
+
+RUN_FILE = "run.json"
+STATE_FILE = "state.pt"
+LOG_FILE = "log.jsonl"
+
+
+@dataclass(frozen=True)
+class TrainOptions:
+    """The training recipe (see the module doc)."""
+
+    steps: int = 8000
+    batch_size: int = 4
+    lr: float = 5e-4
+    weight_decay: float = 1e-4
+    warmup: int = 300
+    final_lr_fraction: float = 0.02
+    clip_norm: float = 10.0
+    save_every: int = 200
+    log_every: int = 10
+    eval_every: int = 1000
+    eval_images: int = 100
+    seed: int = 0
+    flip: bool = True
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.type in ("int", int) and (isinstance(value, bool) or not isinstance(value, int) or value < (1 if f.name in (
+                    "steps", "batch_size", "save_every", "log_every", "eval_every", "eval_images") else 0)):
+                raise ValueError(f"train-detector: {f.name} must be a whole number ≥ 1, got {value!r}")
+            if f.type in ("float", float) and not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"train-detector: {f.name} must be a finite number ≥ 0, got {value!r}")
+
+    def lr_at(self, step: int) -> float:
+        """The learning rate of step ``step`` (0-based)."""
+        if step < self.warmup:
+            return self.lr * (0.01 + 0.99 * step / self.warmup)
+        span = max(1, self.steps - self.warmup)
+        t = min(1.0, (step - self.warmup) / span)
+        floor = self.final_lr_fraction
+        return self.lr * (floor + (1.0 - floor) * 0.5 * (1.0 + math.cos(math.pi * t)))
+
+
+def val_score(summary: dict[str, Any]) -> float | None:
+    """The validation score that picks ``best/`` (module doc)."""
+    ap, px = summary.get("mask_ap"), summary.get("hp_error_px_median")
+    if ap is None:
+        return None
+    return float(ap) - 0.02 * (float(px) if px is not None else 10.0)
+
+
+def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | Path,
+                   config: DetectorConfig | None = None, options: TrainOptions | None = None,
+                   val: str | Path | None = None, val_images: str | Path | None = None, resume: bool = False,
+                   init_from: str | Path | None = None, allow_missing_keypoints: bool = False,
+                   progress: bool = True, threads: int | None = None) -> dict[str, Any]:
+    """Train (or continue) a run into ``out_dir``; returns its summary (steps, wall time, the last
+    validation figures, whether it was interrupted). One-line ValueError/CocoError/
+    DetectorCheckpointError for what cannot start."""
+    import torch
+
+    out = Path(out_dir)
+    opts = options or TrainOptions()
+    train_set = load_coco(coco, images, allow_missing_keypoints)
+    val_set = load_coco(val, val_images, allow_missing_keypoints) if val else None
+    if val_set is not None:
+        shared = train_set.layout_seeds() & val_set.layout_seeds()
+        if shared:
+            raise ValueError(f"{val}: shares {len(shared)} canopy layout seed(s) with {coco} (e.g. {min(shared)}); "
+                             "train and validation frames must come from different canopies (render them with other --seed)")
+    run = _run_record(train_set, val_set, config, opts, init_from)
+    state = _start(out, run, resume)
+    cfg = DetectorConfig.from_dict(state["run"]["config"])
+    torch.set_num_threads(int(threads or os.cpu_count() or 1))
+    model = build_model(cfg)
+    init_note = None
+    if state.get("model") is not None:
+        model.load_state_dict(state["model"])
+    elif init_from is not None:
+        init_note = init_weights(model, init_from)
+    optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=opts.lr,
+                                  weight_decay=opts.weight_decay)
+    if state.get("optimizer") is not None:
+        optimizer.load_state_dict(state["optimizer"])
+    if state.get("rng") is not None:
+        torch.set_rng_state(state["rng"])
+    step, best = int(state.get("step", 0)), state.get("best")
+    order = BatchOrder(len(train_set.images), opts.batch_size, opts.seed, opts.flip)
+    with (out / LOG_FILE).open("a", encoding="utf-8") as log:
+        if init_note:
+            log.write(json.dumps({"event": "init", **init_note}) + "\n")
+        result = _loop(model, optimizer, order, train_set, val_set, opts, cfg, out, log, step, best, progress, run)
+    return result
+
+
+def _run_record(train_set: CocoSet, val_set: CocoSet | None, config: DetectorConfig | None, opts: TrainOptions,
+                init_from) -> dict[str, Any]:
+    return {"train": {"coco": str(train_set.path), "images": len(train_set.images), "fruits": train_set.n_annotations,
+                      "without_keypoint": train_set.missing_keypoints, "canopies": len(train_set.layout_seeds())},
+            "val": None if val_set is None else {"coco": str(val_set.path), "images": len(val_set.images),
+                                                 "fruits": val_set.n_annotations},
+            "config": (config or DetectorConfig()).to_dict(), "options": asdict(opts),
+            "init_from": None if init_from is None else str(init_from)}
+
+
+def _start(out: Path, run: dict[str, Any], resume: bool) -> dict[str, Any]:
+    """The state to start from: a fresh one, or the saved one (checked against this call)."""
+    import torch
+
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file, not a directory")
+    state_path = out / STATE_FILE
+    if state_path.exists():
+        if not resume:
+            raise ValueError(f"{out} already holds a training run; --resume continues it, or give another --out")
+        try:
+            state = torch.load(state_path, map_location="cpu", weights_only=False)
+        except Exception as e:  # a torn or foreign file: say which
+            raise ValueError(f"{state_path}: cannot be read ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
+        before = state["run"]
+        for key in ("config", "train"):
+            if before[key] != run[key]:
+                raise ValueError(f"--resume: {out} was trained with another {key} ({_diff(before[key], run[key])}); "
+                                 "give another --out for a new run")
+        changed = {k for k in run["options"] if k != "steps" and before["options"].get(k) != run["options"][k]}
+        if changed:
+            raise ValueError(f"--resume: options {sorted(changed)} differ from the run's; only --steps may change")
+        state["run"] = {**before, "options": run["options"]}
+        return state
+    if resume and not (out / RUN_FILE).exists():
+        raise ValueError(f"--resume: no training run in {out} (no {STATE_FILE})")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / RUN_FILE).write_text(json.dumps(run, indent=2))
+    return {"run": run}
+
+
+def _diff(a: dict[str, Any], b: dict[str, Any]) -> str:
+    keys = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+    return ", ".join(f"{k}: {a.get(k)!r} → {b.get(k)!r}" for k in keys[:3])
+
+
+def init_weights(model, source: str | Path) -> dict[str, Any]:
+    """Copy into ``model`` every tensor of ``source`` with its name and shape: a detector checkpoint
+    (``shipped:NAME``, a folder) or a torch/safetensors file of weights on disk (torchvision's COCO
+    Mask R-CNN or Keypoint R-CNN weights, for the ResNet-50 model). Nothing is downloaded."""
+    import torch
+
+    text = str(source)
+    try:
+        state = load_detector(source)[0].state_dict()
+    except DetectorCheckpointError:
+        path = Path(source).expanduser()
+        if text.startswith("shipped:") or path.is_dir() or not path.exists():
+            if not path.exists() and not text.startswith("shipped:"):
+                raise DetectorCheckpointError(f"--init-from: no weights at {path} (nothing is downloaded: give a file "
+                                              "or detector checkpoint on this machine)") from None
+            raise
+        try:
+            if path.suffix == ".safetensors":
+                from safetensors.torch import load_file
+
+                state = load_file(str(path))
+            else:
+                state = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as e:
+            raise DetectorCheckpointError(f"--init-from {path}: cannot be read ({str(e).splitlines()[0] if str(e) else e!r})") from None
+        for key in ("model", "state_dict"):
+            if isinstance(state, dict) and isinstance(state.get(key), dict):
+                state = state[key]
+    own = model.state_dict()
+    fitting = {k: v for k, v in state.items() if k in own and hasattr(v, "shape") and tuple(v.shape) == tuple(own[k].shape)}
+    if not fitting:
+        raise DetectorCheckpointError(f"--init-from {text}: no tensor fits this network (names or shapes differ)")
+    model.load_state_dict({k: v.to(own[k].dtype) for k, v in fitting.items()}, strict=False)
+    return {"init_from": text, "tensors_loaded": len(fitting), "tensors_total": len(own)}
+
+
+def _loop(model, optimizer, order: BatchOrder, train_set: CocoSet, val_set: CocoSet | None, opts: TrainOptions,
+          cfg: DetectorConfig, out: Path, log, step: int, best: float | None, progress: bool,
+          run: dict[str, Any]) -> dict[str, Any]:
+    import torch
+    from tqdm import tqdm
+
+    model.train()
+    bar = tqdm(total=opts.steps, initial=step, desc="train-detector", unit="step", disable=not progress,
+               dynamic_ncols=True)
+    start, interrupted, last_val = time.perf_counter(), False, None
+    data = batches(train_set, order, step)
+    sums: dict[str, float] = {}
+    counted = 0
+    try:
+        with sigterm_as_interrupt():
+            while step < opts.steps:
+                images, targets = next(data)
+                for group in optimizer.param_groups:
+                    group["lr"] = opts.lr_at(step)
+                losses = model(images, targets)
+                loss = sum(losses.values())
+                if not torch.isfinite(loss):
+                    raise FloatingPointError(f"train-detector: the loss became {float(loss)} at step {step + 1} "
+                                             f"({ {k: round(float(v), 3) for k, v in losses.items()} }); "
+                                             f"lower --lr or resume from the last save")
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(model.parameters(), opts.clip_norm)
+                optimizer.step()
+                step += 1
+                for k, v in losses.items():
+                    sums[k] = sums.get(k, 0.0) + float(v.detach())
+                counted += 1
+                bar.update(1)
+                if step % opts.log_every == 0 or step == opts.steps:
+                    means = {k.removeprefix("loss_"): v / counted for k, v in sums.items()}
+                    bar.set_postfix({k: f"{v:.3f}" for k, v in means.items()}, refresh=False)
+                    log.write(json.dumps({"step": step, "lr": opts.lr_at(step - 1), "loss": sum(means.values()),
+                                          **means, "wall_s": round(time.perf_counter() - start, 1)}) + "\n")
+                    log.flush()
+                    sums, counted = {}, 0
+                if val_set is not None and (step % opts.eval_every == 0 or step == opts.steps):
+                    last_val, best = _validate(model, val_set, opts, cfg, out, log, step, best, run)
+                if step % opts.save_every == 0 or step == opts.steps:
+                    _save(model, optimizer, cfg, out, step, best, run, last_final=(val_set is None))
+    except KeyboardInterrupt:
+        interrupted = True
+        _save(model, optimizer, cfg, out, step, best, run, last_final=(val_set is None))
+    finally:
+        bar.close()
+    return {"out": str(out), "step": step, "steps": opts.steps, "interrupted": interrupted,
+            "wall_s": time.perf_counter() - start, "val": last_val, "best_score": best}
+
+
+def _validate(model, val_set: CocoSet, opts: TrainOptions, cfg: DetectorConfig, out: Path, log, step: int,
+              best: float | None, run: dict[str, Any]) -> tuple[dict[str, Any], float | None]:
+    """Validation figures now; a better score than ``best`` writes ``best/``."""
+    from .metrics import evaluate_detector
+
+    model.eval()
+    evaluation, _ = evaluate_detector(model, val_set, max_images=opts.eval_images)
+    model.train()
+    summary = evaluation.summary()
+    score = val_score(summary)
+    figures = {k: summary[k] for k in ("mask_ap", "mask_ap50", "hp_error_px_median", "hp_error_mm_median",
+                                       "recall_at_c_min", "precision_at_c_min")}
+    log.write(json.dumps({"step": step, "val": figures, "score": score}) + "\n")
+    log.flush()
+    if score is not None and (best is None or score > best):
+        best = score
+        with interrupts_deferred():
+            save_detector(model, cfg, out / "best", training=_training_meta(run, step, figures))
+    return figures, best
+
+
+def _training_meta(run: dict[str, Any], step: int, val: dict[str, Any] | None = None) -> dict[str, Any]:
+    return {"step": step, "train": run["train"], "val": run["val"], "options": run["options"],
+            "init_from": run["init_from"], "val_figures": val}
+
+
+def _save(model, optimizer, cfg: DetectorConfig, out: Path, step: int, best: float | None, run: dict[str, Any],
+          last_final: bool) -> None:
+    """``state.pt`` and ``model/`` (and ``best/`` when there is no validation), atomically, with
+    Ctrl-C held until they are written."""
+    import torch
+
+    with interrupts_deferred():
+        state = {"run": run, "step": step, "best": best, "model": model.state_dict(),
+                 "optimizer": optimizer.state_dict(), "rng": torch.get_rng_state()}
+        tmp = out / (STATE_FILE + ".tmp")
+        torch.save(state, tmp)
+        tmp.replace(out / STATE_FILE)
+        save_detector(model, cfg, out / "model", training=_training_meta(run, step))
+        if last_final:
+            save_detector(model, cfg, out / "best", training=_training_meta(run, step))
+
