@@ -47,6 +47,21 @@ def test_detect_fails_with_a_reason_on_a_lost_frame():
     assert tick(leaf) == S.SUCCESS  # the next frame arrives
 
 
+def test_detect_fails_with_a_reason_on_a_frame_the_detector_cannot_use():
+    """A FrameError from the detector is a FAILURE like a lost frame, not a fault of the tree."""
+    from harvest_bt.interfaces import FrameError
+
+    class Refusing:
+        def detect(self, frame):
+            raise FrameError(f"frame at t={frame.stamp:.3f} s: the image is float32, the detector needs uint8")
+
+    drivers = mock_drivers()
+    drivers.detector = Refusing()
+    leaf = setup(Detect("Detect"), drivers)
+    assert tick(leaf) == S.FAILURE
+    assert reader(bbk.FAILURE_REASON).get(bbk.FAILURE_REASON).startswith("bad frame: frame at t=")
+
+
 def test_schedule_selects_the_least_occluded_fruit_and_stamps_the_attempt():
     drivers = mock_drivers()
     select_target(drivers)

@@ -23,7 +23,8 @@ detector pipeline gets it) is stored as 16-bit PNG in mm.
 
 The work is resumable: each finished canopy is appended to ``frames.partial.jsonl``; a call on the
 same directory with the same settings skips the canopies there, and the COCO file is assembled
-when the last one is done. Same seed and settings, same dataset.
+when the last one is done. Same seed and settings, same dataset; a later call with more
+``frames`` extends it (canopy i is the same in a dataset of any size), one with fewer cuts it.
 """
 
 from __future__ import annotations
@@ -89,12 +90,16 @@ def render_frames(out_dir: str | Path, frames: int, seed: int = 0, options: Fram
     out = Path(out_dir)
     if frames < 1:
         raise ValueError(f"--frames must be ≥ 1, got {frames}")
-    settings = {"frames": int(frames), "seed": int(seed), "profile": profile, "options": asdict(opts)}
+    settings = {"seed": int(seed), "profile": profile, "options": asdict(opts)}
     _prepare(out, settings, overwrite)
-    done = _read_partial(out / PARTIAL_FILE)
-    if (out / COCO_FILE).exists() and not done:
-        return {"out": str(out), "frames": frames, "complete": True, "resumed": True}
+    done = _read_partial(out)
     n_canopies = math.ceil(frames / opts.frames_per_canopy)
+
+    def wanted(index: int) -> int:
+        return min(opts.frames_per_canopy, frames - index * opts.frames_per_canopy)
+
+    # a canopy rendered with another number of views (the last one of a smaller call) is rendered again
+    done = {i: record for i, record in done.items() if i < n_canopies and len(record["images"]) == wanted(i)}
     session = Session.create("harvest", profile, params={"max_attempts": opts.episode_attempts})
     policy = None
     have = sum(len(c["images"]) for c in done.values())
@@ -105,18 +110,17 @@ def render_frames(out_dir: str | Path, frames: int, seed: int = 0, options: Fram
             for index in range(n_canopies):
                 if index in done:
                     continue
-                wanted = min(opts.frames_per_canopy, frames - index * opts.frames_per_canopy)
                 plan = _canopy_plan(seed, index, opts)
                 if plan["source"] == "policy" and policy is None:
                     policy = session.make_policy({"type": "act", "checkpoint": opts.policy}, 0)
-                record = _render_canopy(out, session, index, plan, wanted, opts, policy)
+                record = _render_canopy(out, session, index, plan, wanted(index), opts, policy)
                 log.write(json.dumps(record) + "\n")
                 log.flush()
                 done[index] = record
                 bar.update(len(record["images"]))
     finally:
         bar.close()
-    _assemble(out, done, settings)
+    _assemble(out, done, {**settings, "frames": int(frames)})
     return {"out": str(out), "frames": sum(len(c["images"]) for c in done.values()), "complete": True,
             "annotations": sum(len(a) for c in done.values() for a in c["annotations"]), "wall_s": time.perf_counter() - start}
 
@@ -129,7 +133,8 @@ def _progress(total: int, initial: int, enabled: bool):
 
 
 def _prepare(out: Path, settings: dict[str, Any], overwrite: bool) -> None:
-    """Create ``out``; refuse (one line) to mix settings with what is there unless ``overwrite``."""
+    """Create ``out``; refuse (one line) to mix settings with what is there unless ``overwrite``
+    (the frame count is not a setting: canopy i is the same in a dataset of any size)."""
     config = out / CONFIG_FILE
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is a file, not a directory")
@@ -142,14 +147,28 @@ def _prepare(out: Path, settings: dict[str, Any], overwrite: bool) -> None:
                                  "use another --out, or --overwrite to start it again")
             for name in (COCO_FILE, PARTIAL_FILE):
                 (out / name).unlink(missing_ok=True)
+    elif (out / COCO_FILE).exists() or (out / PARTIAL_FILE).exists():
+        raise ValueError(f"{out} holds a dataset without its {CONFIG_FILE}; use another --out")
     (out / "images").mkdir(parents=True, exist_ok=True)
     (out / "depth").mkdir(exist_ok=True)
     config.write_text(json.dumps(settings, indent=2))
 
 
-def _read_partial(path: Path) -> dict[int, dict[str, Any]]:
-    """The canopies already finished (a torn last line, from a kill mid-write, is dropped)."""
+def _read_partial(out: Path) -> dict[int, dict[str, Any]]:
+    """The canopies already finished: those of an assembled COCO file, then those of the partial log
+    (a torn last line, from a kill mid-write, is dropped)."""
     done: dict[int, dict[str, Any]] = {}
+    coco = out / COCO_FILE
+    if coco.exists():
+        data = json.loads(coco.read_text(encoding="utf-8"))
+        by_image: dict[int, list] = {}
+        for ann in data["annotations"]:
+            by_image.setdefault(ann["image_id"], []).append({k: v for k, v in ann.items() if k not in ("id", "image_id")})
+        for image in data["images"]:
+            record = done.setdefault(int(image["canopy"]), {"canopy": int(image["canopy"]), "images": [], "annotations": []})
+            record["images"].append({k: v for k, v in image.items() if k != "id"})
+            record["annotations"].append(by_image.get(image["id"], []))
+    path = out / PARTIAL_FILE
     if not path.exists():
         return done
     for line in path.read_text(encoding="utf-8").splitlines():

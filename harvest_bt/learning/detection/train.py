@@ -24,6 +24,7 @@ import json
 import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -89,9 +90,11 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
                    config: DetectorConfig | None = None, options: TrainOptions | None = None,
                    val: str | Path | None = None, val_images: str | Path | None = None, resume: bool = False,
                    init_from: str | Path | None = None, allow_missing_keypoints: bool = False,
-                   progress: bool = True, threads: int | None = None) -> dict[str, Any]:
+                   progress: bool = True, threads: int | None = None,
+                   on_step: Callable[[int], None] | None = None) -> dict[str, Any]:
     """Train (or continue) a run into ``out_dir``; returns its summary (steps, wall time, the last
-    validation figures, whether it was interrupted). One-line ValueError/CocoError/
+    validation figures, whether it was interrupted). ``on_step(step)`` is called after each step
+    (a KeyboardInterrupt raised there stops the run as Ctrl-C does). One-line ValueError/CocoError/
     DetectorCheckpointError for what cannot start."""
     import torch
 
@@ -108,6 +111,7 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
     state = _start(out, run, resume)
     cfg = DetectorConfig.from_dict(state["run"]["config"])
     torch.set_num_threads(int(threads or os.cpu_count() or 1))
+    torch.manual_seed(opts.seed)  # the initial weights and the samplers' draws are the seed's
     model = build_model(cfg)
     init_note = None
     if state.get("model") is not None:
@@ -125,7 +129,8 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
     with (out / LOG_FILE).open("a", encoding="utf-8") as log:
         if init_note:
             log.write(json.dumps({"event": "init", **init_note}) + "\n")
-        result = _loop(model, optimizer, order, train_set, val_set, opts, cfg, out, log, step, best, progress, run)
+        result = _loop(model, optimizer, order, train_set, val_set, opts, cfg, out, log, step, best, progress, run,
+                       on_step)
     return result
 
 
@@ -213,7 +218,7 @@ def init_weights(model, source: str | Path) -> dict[str, Any]:
 
 def _loop(model, optimizer, order: BatchOrder, train_set: CocoSet, val_set: CocoSet | None, opts: TrainOptions,
           cfg: DetectorConfig, out: Path, log, step: int, best: float | None, progress: bool,
-          run: dict[str, Any]) -> dict[str, Any]:
+          run: dict[str, Any], on_step: Callable[[int], None] | None) -> dict[str, Any]:
     import torch
     from tqdm import tqdm
 
@@ -256,6 +261,8 @@ def _loop(model, optimizer, order: BatchOrder, train_set: CocoSet, val_set: Coco
                     last_val, best = _validate(model, val_set, opts, cfg, out, log, step, best, run)
                 if step % opts.save_every == 0 or step == opts.steps:
                     _save(model, optimizer, cfg, out, step, best, run, last_final=(val_set is None))
+                if on_step is not None:
+                    on_step(step)
     except KeyboardInterrupt:
         interrupted = True
         _save(model, optimizer, cfg, out, step, best, run, last_final=(val_set is None))

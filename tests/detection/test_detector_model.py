@@ -1,0 +1,121 @@
+"""The network: torchvision's Mask R-CNN with the one-keypoint branch, forward/backward on a tiny
+input, the eq. (4) output contract, and detector checkpoints (save, fp16 copy, load errors)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from harvest_bt.detection.checkpoints import (DetectorCheckpointError, load_detector, resolve_detector,
+                                              save_detector, shipped_detectors)
+from harvest_bt.detection.inference import PIXEL_CENTRE, predict, to_detections
+from harvest_bt.detection.model import BACKBONES, DetectorConfig, build_model, config_for
+from tiny_detector import TINY
+
+
+def _target():
+    masks = torch.zeros(1, 60, 80, dtype=torch.uint8)
+    masks[0, 10:30, 10:30] = 1
+    return {"boxes": torch.tensor([[10.0, 10.0, 30.0, 31.0]]), "labels": torch.tensor([1]), "masks": masks,
+            "keypoints": torch.tensor([[[20.0, 28.0, 2.0]]])}
+
+
+def test_one_model_carries_mask_and_keypoint_heads_and_learns():
+    torch.manual_seed(0)
+    model = build_model(TINY)
+    assert model.roi_heads.has_mask() and model.roi_heads.has_keypoint()
+    model.train()
+    images = [torch.rand(3, 60, 80), torch.rand(3, 60, 80)]
+    targets = [_target(), _target()]
+    losses = model(images, targets)
+    assert {"loss_classifier", "loss_box_reg", "loss_mask", "loss_keypoint", "loss_objectness",
+            "loss_rpn_box_reg"} <= set(losses)
+    total = sum(losses.values())
+    total.backward()
+    grads = [p.grad for p in model.roi_heads.keypoint_predictor.parameters()]
+    assert all(g is not None and torch.isfinite(g).all() for g in grads) and any(g.abs().sum() > 0 for g in grads)
+    model.eval()
+    with torch.no_grad():
+        out = model([torch.rand(3, 60, 80)])[0]
+    assert set(out) >= {"boxes", "scores", "masks", "keypoints"}
+    assert out["keypoints"].shape[1:] == (1, 3) and out["masks"].shape[1:] == (1, 60, 80)
+
+
+def test_configs_and_backbones():
+    assert config_for("resnet50_fpn").keypoint_layers == 8 and config_for("resnet50_fpn").max_size == 640
+    assert config_for("mobilenet_v3_large_fpn") == DetectorConfig()
+    assert set(BACKBONES) == {"resnet50_fpn", "resnet18_fpn", "mobilenet_v3_large_fpn"}
+    with pytest.raises(ValueError, match="unknown detector backbone"):
+        DetectorConfig(backbone="vgg")
+    assert DetectorConfig.from_dict(TINY.to_dict()) == TINY
+    with pytest.raises(ValueError, match="unknown key"):
+        DetectorConfig.from_dict({"backbone": "resnet18_fpn", "depth": 3})
+
+
+def test_outputs_become_detections_in_the_methods_pixel_convention():
+    masks = torch.zeros(2, 1, 6, 8)
+    masks[0, 0, 1:4, 1:4] = 0.9
+    masks[1, 0, 0, 0] = 0.6  # one pixel: below min_pixels
+    out = {"masks": masks, "keypoints": torch.tensor([[[3.5, 2.5, 1.0]], [[1.0, 1.0, 1.0]]]),
+           "scores": torch.tensor([0.8, 0.7])}
+    dets = to_detections(out, mask_threshold=0.5, min_pixels=2)
+    assert len(dets) == 1
+    d = dets[0]
+    assert d.mask.dtype == bool and d.mask.shape == (6, 8) and d.mask.sum() == 9
+    assert np.allclose(d.u, [3.5 - PIXEL_CENTRE, 2.5 - PIXEL_CENTRE]) and d.confidence == pytest.approx(0.8)
+    assert d.source_id is None
+
+
+def test_save_load_and_fp16_copy(tmp_path):
+    torch.manual_seed(1)
+    model = build_model(TINY).eval()
+    save_detector(model, TINY, tmp_path / "fp32", training={"step": 3})
+    save_detector(model, TINY, tmp_path / "fp16", dtype="float16")
+    a, config, meta = load_detector(tmp_path / "fp32")
+    b, _, _ = load_detector(tmp_path / "fp16")
+    assert config == TINY and meta["training"]["step"] == 3
+    assert (tmp_path / "fp16" / "model.safetensors").stat().st_size < 0.6 * (tmp_path / "fp32" / "model.safetensors").stat().st_size
+    for (k, va), vb in zip(a.state_dict().items(), b.state_dict().values()):
+        assert va.dtype == vb.dtype
+        if va.is_floating_point():
+            assert torch.allclose(va, vb, rtol=1e-2, atol=1e-3), k
+    rgb = np.random.default_rng(0).integers(0, 255, (60, 80, 3), dtype=np.uint8)
+    assert isinstance(predict(a, rgb), list)
+    # a run folder resolves to its best/, then its model/
+    save_detector(model, TINY, tmp_path / "run" / "model")
+    assert resolve_detector(tmp_path / "run") == tmp_path / "run" / "model"
+    save_detector(model, TINY, tmp_path / "run" / "best")
+    assert resolve_detector(tmp_path / "run") == tmp_path / "run" / "best"
+
+
+def test_checkpoints_that_do_not_load_are_one_line(tmp_path):
+    model = build_model(TINY)
+    save_detector(model, TINY, tmp_path / "good")
+    cases = {}
+    cases["missing"] = tmp_path / "nope"
+    (tmp_path / "file").write_text("x")
+    cases["file"] = tmp_path / "file"
+    (tmp_path / "empty").mkdir()
+    cases["empty"] = tmp_path / "empty"
+    trunc = tmp_path / "trunc"
+    save_detector(model, TINY, trunc)
+    data = (trunc / "model.safetensors").read_bytes()
+    (trunc / "model.safetensors").write_bytes(data[: len(data) // 2])
+    cases["truncated"] = trunc
+    other = tmp_path / "other"
+    save_detector(build_model(DetectorConfig(**{**TINY.to_dict(), "anchor_sizes": TINY.anchor_sizes, "mask_channels": 16})),
+                  TINY, other)
+    cases["shapes"] = other
+    badjson = tmp_path / "badjson"
+    save_detector(model, TINY, badjson)
+    (badjson / "detector.json").write_text("{")
+    cases["json"] = badjson
+    for name, path in cases.items():
+        with pytest.raises(DetectorCheckpointError) as err:
+            load_detector(path)
+        assert "\n" not in str(err.value), name
+        assert str(path) in str(err.value), name
+    with pytest.raises(DetectorCheckpointError, match="no shipped detector 'nope'"):
+        load_detector("shipped:nope")
+    assert isinstance(shipped_detectors(), list)

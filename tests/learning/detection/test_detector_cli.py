@@ -1,0 +1,61 @@
+"""The detector's commands end to end on tiny inputs, and their bad input: one line, exit 2."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from harvest_bt.cli import main
+from tiny_detector import write_dataset
+
+
+@pytest.fixture(scope="module")
+def sets(tmp_path_factory):
+    root = tmp_path_factory.mktemp("cli")
+    return write_dataset(root / "train", n_images=4), write_dataset(root / "val", n_images=2, seed=1, layout_seed0=900)
+
+
+def _one_line_exit_2(capsys, argv, *needles):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and err.startswith("harvest-bt: error:"), err
+    for needle in needles:
+        assert needle in err, err
+
+
+def test_train_export_and_evaluate(tmp_path, sets, capsys):
+    train, val = sets
+    out = tmp_path / "run"
+    assert main(["train-detector", "--coco", str(train), "--val", str(val), "--backbone", "mobilenet_v3_large_fpn",
+                 "--out", str(out), "--steps", "2", "--batch-size", "2", "--save-every", "1", "--eval-every", "2"]) == 0
+    text = capsys.readouterr().out
+    assert "finished at step 2/2" in text and (out / "best" / "detector.json").exists()
+    assert main(["export-detector", str(out), "--out", str(tmp_path / "ship")]) == 0
+    assert "float16 weights" in capsys.readouterr().out
+    assert json.loads((tmp_path / "ship" / "detector.json").read_text())["dtype"] == "float16"
+    assert main(["eval-detector", str(tmp_path / "ship"), "--coco", str(val), "--out", str(tmp_path / "ev"),
+                 "--figure-frames", "1"]) == 0
+    assert "| mask AP |" in capsys.readouterr().out
+    summary = json.loads((tmp_path / "ev" / "detector_eval.json").read_text())
+    assert summary["fruits"] == 4 and len(summary["phi_bins"]) == 4
+    assert (tmp_path / "ev" / "predictions.png").exists()
+
+
+def test_bad_input_is_one_line_exit_2(tmp_path, sets, capsys):
+    train, val = sets
+    _one_line_exit_2(capsys, ["train-detector", "--coco", str(tmp_path / "none.json"), "--out", str(tmp_path / "o")],
+                     "none.json", "no such file")
+    _one_line_exit_2(capsys, ["train-detector", "--coco", str(train), "--val", str(train), "--out", str(tmp_path / "o")],
+                     "canopy layout seed")
+    _one_line_exit_2(capsys, ["train-detector", "--coco", str(train), "--out", str(tmp_path / "o"), "--steps", "0"],
+                     "steps")
+    _one_line_exit_2(capsys, ["train-detector", "--coco", str(train), "--out", str(tmp_path / "o2"),
+                              "--init-from", str(tmp_path / "coco.pth")], "nothing is downloaded")
+    _one_line_exit_2(capsys, ["eval-detector", str(tmp_path / "nockpt"), "--coco", str(val), "--out", str(tmp_path / "e")],
+                     "detector checkpoint not found")
+    _one_line_exit_2(capsys, ["eval-detector", "shipped:nope", "--coco", str(val), "--out", str(tmp_path / "e")],
+                     "no shipped detector 'nope'")
+    _one_line_exit_2(capsys, ["export-detector", str(tmp_path), "--out", str(tmp_path / "x")], "no detector checkpoint")
+    _one_line_exit_2(capsys, ["render-frames", "--frames", "0", "--out", str(tmp_path / "f")], "--frames must be ≥ 1")
+    _one_line_exit_2(capsys, ["render-frames", "--frames", "2", "--seed", "-1", "--out", str(tmp_path / "f")], "--seed")
