@@ -119,3 +119,27 @@ class NextInOrder(_StartsAttempts):
         return Status.SUCCESS
 
 
+
+
+@register_leaf()
+class Rank(HarvestBehaviour):
+    """Rank the candidates by J(i) (eq. 8) and show the best as the target, without starting an
+    attempt: what Schedule would select, for trees that only look (the look-only profile).
+    SUCCESS with an empty set too (the target is cleared)."""
+
+    PARAMS = dict(RANKING_PARAMS)
+    READS = bbk.ports(bbk.CANDIDATES)
+    WRITES = bbk.ports(*bbk.TARGET_KEYS)
+    DRIVERS = ("motion",)
+
+    def update(self) -> Status:
+        candidates = list(self.read(bbk.CANDIDATES, []))
+        if not candidates:
+            for key in bbk.TARGET_KEYS:
+                self.write(key, None)
+            self.feedback_message = "no candidates"
+            return Status.SUCCESS
+        ranked = rank_candidates(candidates, self.drivers.motion.ee_pose()[:3, 3], **self.params)
+        bbk.write_target(self, start_target(ranked[0]))
+        self.feedback_message = f"{len(ranked)} ranked; best φ={ranked[0].phi:.2f} J={ranked[0].priority:.3f}"
+        return Status.SUCCESS

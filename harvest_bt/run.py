@@ -73,7 +73,8 @@ def run_tree(library: TreeLibrary, name: str, drivers: Drivers, out_dir: Path | 
     reader = py_trees.blackboard.Client(name="harvest-bt-run")
     for key in (bbk.ATTEMPTS, bbk.END_REASON):
         reader.register_key(key=key, access=py_trees.common.Access.READ)
-    trace = TraceRecorder(drivers) if out_dir is not None and drivers.motion is not None else None
+    trace = (TraceRecorder(drivers) if out_dir is not None and drivers.motion is not None and drivers.arm is not None
+             else None)
     if trace is not None:
         drivers.motion.step_observers.append(trace)
     overlays = _OverlayWriter(out_dir / "overlays") if out_dir is not None else None
@@ -85,8 +86,12 @@ def run_tree(library: TreeLibrary, name: str, drivers: Drivers, out_dir: Path | 
     def after_tick(tick: int, tree_root: py_trees.behaviour.Behaviour) -> None:
         nonlocal seen
         record = recorder.record(tick, float(drivers.clock.now()))
-        if overlays is not None and any(a["key"] == bbk.E_T for a in record["activity"]):
-            overlays.write(tick)
+        if overlays is not None:
+            written = {a["key"] for a in record["activity"]}
+            if bbk.E_T in written:
+                overlays.write(tick, "query")
+            elif bbk.FRAME in written:
+                overlays.write(tick, "frame")
         if on_tick is not None:
             on_tick(tick, float(drivers.clock.now()))
         if on_attempt is not None:
@@ -121,7 +126,9 @@ def run_tree(library: TreeLibrary, name: str, drivers: Drivers, out_dir: Path | 
 
 
 class _OverlayWriter:
-    """Draws the perception/target overlay of a policy query from the blackboard (a reader only)."""
+    """Draws the perception/target overlay from the blackboard (a reader only): ``query_NNNN.png`` at
+    each policy query, ``frame_NNNN.png`` for any other frame captured (a scan that selects a
+    target, a rescan, every frame of a look-only tree)."""
 
     def __init__(self, directory: Path) -> None:
         self.directory = directory
@@ -129,20 +136,20 @@ class _OverlayWriter:
         for key in (bbk.FRAME, bbk.DETECTIONS, bbk.CANDIDATES, bbk.P_HAT, bbk.MASK, bbk.MASK_POSE, bbk.VALID,
                     bbk.CONFIDENCE, bbk.N_LOST, bbk.SOURCE_ID):
             self.bb.register_key(key=key, access=py_trees.common.Access.READ)
-        self.count = 0
+        self.counts: dict[str, int] = {}
 
     def read(self, key: str, default: Any = None) -> Any:
         return self.bb.get(key) if self.bb.exists(key) else default
 
-    def write(self, tick: int) -> None:
+    def write(self, tick: int, kind: str) -> None:
         frame = self.read(bbk.FRAME)
         if frame is None:
             return
         self.directory.mkdir(parents=True, exist_ok=True)
-        self.count += 1
+        n = self.counts[kind] = self.counts.get(kind, 0) + 1
         image = draw_overlay(frame, self.read(bbk.DETECTIONS, []), self.read(bbk.CANDIDATES, []),
-                             bbk.read_target(self), caption=f"query {self.count}, tick {tick}, t={frame.stamp:.2f} s")
-        save_png(self.directory / f"query_{self.count:04d}.png", image)
+                             bbk.read_target(self), caption=f"{kind} {n}, tick {tick}, t={frame.stamp:.2f} s")
+        save_png(self.directory / f"{kind}_{n:04d}.png", image)
 
 
 def _write_outputs(out_dir: Path, root: py_trees.behaviour.Behaviour, recorder: TickRecorder,

@@ -129,7 +129,7 @@ class SimGroundTruthDetector:
     """
 
     def __init__(self, world: SimWorld, camera: SimCamera, pixel_noise: float = 1.0, confidence: float = 0.95,
-                 confidence_noise: float = 0.02, dropout: float = 0.0, min_pixels: int = 150, seed: int = 0) -> None:
+                 confidence_noise: float = 0.02, dropout: float = 0.05, min_pixels: int = 150, seed: int = 0) -> None:
         self.world, self.camera = world, camera
         self.pixel_noise, self.confidence, self.confidence_noise = pixel_noise, confidence, confidence_noise
         self.dropout, self.min_pixels = dropout, min_pixels

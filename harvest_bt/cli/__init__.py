@@ -126,14 +126,16 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise UsageError(str(err)) from err
     session = Session.create(args.name, profile, trees=args.trees or (), config=_run_config(args, profile),
                              params=_parse_sets(args.set))
+    from harvest_bt.detection.checkpoints import DetectorCheckpointError
+    from harvest_bt.drivers.realsense import RealSenseError
+
     try:
         drivers = session.open_drivers(seed=args.seed)
-    except ValueError as err:
+    except (ValueError, DetectorCheckpointError, RealSenseError) as err:
         raise UsageError(str(err)) from err
     out_dir = Path(args.out or f"runs/{args.name}")
-    policy = drivers.policy
-    print(f"tree '{args.name}' on profile '{profile.name}'; policy: {getattr(policy, 'name', type(policy).__name__)}"
-          f" ({type(policy).__name__}); output: {out_dir}")
+    print(f"tree '{args.name}' on profile '{profile.name}'; policy: {_describe(drivers.policy)}; "
+          f"detector: {_describe(drivers.detector)}; output: {out_dir}")
 
     progress = tqdm(unit=" ticks", leave=False, dynamic_ncols=True, disable=not sys.stderr.isatty())
 
@@ -166,8 +168,26 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _describe(driver: Any) -> str:
+    """A driver for the run's first line: its name and class, or "none"."""
+    if driver is None:
+        return "none"
+    name = getattr(driver, "name", None)
+    return f"{name} ({type(driver).__name__})" if name else type(driver).__name__
+
+
+def detector_edit(value: str, profile: Any) -> dict[str, Any]:
+    """The profile config edit of ``--detector ground_truth|CKPT|shipped:NAME``."""
+    if "detector" not in profile.config:
+        raise UsageError(f"profile '{profile.name}' takes no --detector")
+    if value == "ground_truth":
+        current = dict(profile.config.get("detector") or {})
+        return current if current.get("type") == "ground_truth" else {"type": "ground_truth"}
+    return {"type": "learned", "checkpoint": value}
+
+
 def _run_config(args: argparse.Namespace, profile: Any) -> dict[str, Any]:
-    """The profile config edits of `run`'s --layout, --seed and --policy."""
+    """The profile config edits of `run`'s --layout, --seed, --policy and --detector."""
     edits: dict[str, Any] = {}
     if "layout" in profile.config:
         # --layout picks a preset; --seed alone generates a layout from the seed
@@ -182,6 +202,8 @@ def _run_config(args: argparse.Namespace, profile: Any) -> dict[str, Any]:
             raise UsageError(f"profile '{profile.name}' takes no --policy")
         edits["policy"] = ({"type": "demonstrator"} if args.policy == "demonstrator"
                            else {"type": "act", "checkpoint": args.policy})
+    if args.detector is not None:
+        edits["detector"] = detector_edit(args.detector, profile)
     return edits
 
 
@@ -264,14 +286,18 @@ def cmd_export_policy(args: argparse.Namespace) -> int:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
+    from harvest_bt.drivers.profiles import load_profile
     from harvest_bt.learning.evaluation.evaluate import evaluate, parse_layouts, parse_methods, parse_seeds
 
     try:
         methods = parse_methods(args.methods)
         seeds = parse_seeds(args.seed)
+        profile = load_profile(args.profile)
+        if args.detector is not None:
+            profile = profile.with_config({"detector": detector_edit(args.detector, profile)})
         report = evaluate(methods, Path(args.out), cases=args.cases, seed=seeds[0] if len(seeds) == 1 else seeds,
                           tree=args.tree, progress=True, trees=args.trees, layouts=parse_layouts(args.layouts),
-                          queries=args.queries, profile=args.profile)
+                          queries=args.queries, profile=profile)
     except (FileNotFoundError, ValueError) as err:
         raise UsageError(str(err)) from err
     print(report.format())
@@ -347,6 +373,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "shipped:NAME, or 'demonstrator' (the scripted demonstrator)")
     p.add_argument("--seed", type=int, default=None,
                    help="seed of the scene and its noise (same seed, same run); without --layout the sim generates a layout from it")
+    p.add_argument("--detector", default=None, metavar="CHECKPOINT",
+                   help="instead of the profile's detector: a detector checkpoint (train-detector), shipped:NAME, "
+                        "or 'ground_truth' (the sim's ground truth)")
     p.add_argument("--out", default=None, help="output directory (default: runs/NAME)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a tree parameter")
     p.add_argument("--max-ticks", type=int, default=200_000)
@@ -436,6 +465,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tree", default="harvest")
     p.add_argument("--profile", default="sim",
                    help="driver profile name or file with layouts and a policy (default: sim, the MuJoCo canopy)")
+    p.add_argument("--detector", default=None, metavar="CHECKPOINT",
+                   help="instead of the profile's detector: a detector checkpoint, shipped:NAME, or 'ground_truth'")
     p.add_argument("--out", default="runs/eval")
     p.add_argument("--queries", action="store_true",
                    help="also log every policy query beside the scripted demonstrator's chunk from the same state "

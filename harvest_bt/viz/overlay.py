@@ -1,7 +1,9 @@
-"""PNG overlays of what perception and tracking saw at a policy query.
+"""PNG overlays of what perception and tracking saw in a frame (at a policy query, a scan, or every
+frame of a look-only tree).
 
 Every detection's mask outline and harvest point (u_i, eq. 4), the corrected pixel u* of each
-candidate (eq. 5) with its φ (eq. 7), the selected target's held mask M̂ and P̂ projected into the
+candidate (eq. 5) with its φ (eq. 7) and, once ranked, its priority J (eq. 8), the selected
+target's held mask M̂ and P̂ projected into the
 frame, and the persistence state: green when the estimate was refreshed this cycle (v = 1),
 orange with the miss count and decayed confidence while it is held (v = 0).
 """
@@ -42,7 +44,8 @@ def draw_overlay(frame: RGBDFrame, detections: list[Detection], candidates: list
     for cand in candidates:
         u = (int(cand.u_star[0]), int(cand.u_star[1]))
         cv2.circle(image, u, 3 * scale, CANDIDATE, -1)
-        cv2.putText(image, f"{cand.phi:.2f}", (u[0] + 4 * scale, u[1] - 4 * scale), cv2.FONT_HERSHEY_SIMPLEX,
+        label = f"{cand.phi:.2f}" if cand.priority is None else f"{cand.phi:.2f} J{cand.priority:+.2f}"
+        cv2.putText(image, label, (u[0] + 4 * scale, u[1] - 4 * scale), cv2.FONT_HERSHEY_SIMPLEX,
                     0.3 * scale, CANDIDATE, 1, cv2.LINE_AA)
     lines = [caption] if caption else []
     if target is not None:

@@ -47,6 +47,8 @@ from typing import Any
 
 import numpy as np
 
+from harvest_bt.drivers.detectors import detector_type
+from harvest_bt.drivers.profiles import Profile
 from harvest_bt.drivers.sim import presets as sim_layouts
 from harvest_bt.method.params import EXECUTION
 from harvest_bt.metrics import summarise
@@ -97,6 +99,7 @@ class EvalReport:
     files: dict[str, Path] = field(default_factory=dict)
     wall_s: float = 0.0
     interrupted: bool = False
+    detector: str = ""
 
     @property
     def summaries(self) -> dict[str, dict[str, Any]]:
@@ -113,12 +116,21 @@ class EvalReport:
         lines = [table1_markdown(self.methods, self.cases).rstrip()]
         state = "interrupted" if self.interrupted else ("complete" if self.complete else "incomplete")
         lines.append(f"evaluation {state}: {len(self.methods)} method(s), {self.cases} cases each, "
-                     f"seed {seed_text(self.seed)}, {self.wall_s:.1f} s wall; output: {self.out_dir}")
+                     f"seed {seed_text(self.seed)}, detector {self.detector}, {self.wall_s:.1f} s wall; "
+                     f"output: {self.out_dir}")
         return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------------------------------
 # the plan: which (round, layout, noise seed) episodes, in order
+
+
+def describe_detector(config: dict[str, Any] | None) -> str:
+    """The profile's detector in a few words: "learned (CKPT)" or "ground truth"."""
+    config = dict(config or {})
+    if detector_type(config) == "learned":
+        return f"learned ({config.get('checkpoint', 'shipped:hp-detector')})"
+    return "ground truth"
 
 
 def round_seed(seed: int, round_index: int) -> int:
@@ -241,7 +253,7 @@ def _jsonable(value: Any) -> Any:
 
 def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, seed: int | Sequence[int] = 0,
              tree: str = "harvest",
-             progress: bool = True, profile: str = "sim", max_rounds: int = 4, dumps: bool = False,
+             progress: bool = True, profile: str | Path | Profile = "sim", max_rounds: int = 4, dumps: bool = False,
              trees: list[str] | None = None, params: dict[str, Any] | None = None,
              max_ticks: int = 200_000, layouts: Sequence[str] = EVAL_LAYOUTS, queries: bool = False) -> EvalReport:
     """Evaluate each method on ``cases`` attempts over the preset layouts; write the tables (see the module doc).
@@ -291,11 +303,13 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     results = {name: MethodResult(name=name, spec=None if spec is None else str(spec)) for name, spec in methods.items()}
     out_dir.mkdir(parents=True, exist_ok=True)
     settings = {"cases": cases, "seed": seed_value, "tree": tree, "profile": base_profile.name,
+                "detector": _jsonable(base_profile.config.get("detector")),
                 "max_rounds": max_rounds, "layouts": list(layouts), "overrides": _jsonable(overrides),
                 "methods": {n: results[n].spec for n in methods}}
     executed = int(session.params.get("k", EXECUTION.k))
     query_records: dict[str, list[dict[str, Any]]] = {name: [] for name in methods}
-    report = EvalReport(methods=results, cases=cases, seed=seed_value, out_dir=out_dir)
+    report = EvalReport(methods=results, cases=cases, seed=seed_value, out_dir=out_dir,
+                        detector=describe_detector(base_profile.config.get("detector")))
 
     def write_all(current: str | None = None) -> None:
         report.wall_s = time.perf_counter() - t_start
