@@ -286,6 +286,7 @@ def cmd_export_policy(args: argparse.Namespace) -> int:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
+    from harvest_bt.detection.checkpoints import DetectorCheckpointError
     from harvest_bt.drivers.profiles import load_profile
     from harvest_bt.learning.evaluation.evaluate import evaluate, parse_layouts, parse_methods, parse_seeds
 
@@ -298,7 +299,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         report = evaluate(methods, Path(args.out), cases=args.cases, seed=seeds[0] if len(seeds) == 1 else seeds,
                           tree=args.tree, progress=True, trees=args.trees, layouts=parse_layouts(args.layouts),
                           queries=args.queries, profile=profile)
-    except (FileNotFoundError, ValueError) as err:
+    except (FileNotFoundError, ValueError, DetectorCheckpointError) as err:
         raise UsageError(str(err)) from err
     print(report.format())
     return 130 if report.interrupted else (0 if report.complete else EXIT_FAULT)

@@ -21,7 +21,7 @@ from typing import Any
 CATEGORY = "fruit"
 KEYPOINT = "harvest_point"
 
-#: backbone name → (torchvision family, strides of the FPN levels it returns)
+#: backbone name → the torchvision network it is built from
 BACKBONES = {
     "resnet50_fpn": "resnet50",        # the paper's
     "resnet18_fpn": "resnet18",

@@ -84,8 +84,8 @@ class CocoAnnotation:
 
 @dataclass
 class CocoImage:
-    """One frame: its file (resolved against the images directory), size, annotations and the
-    extra fields render-frames writes."""
+    """One frame: its file (resolved against ``root``, the images directory), size, annotations
+    and the extra fields render-frames writes."""
 
     id: int
     path: Path
@@ -93,14 +93,16 @@ class CocoImage:
     height: int
     annotations: list[CocoAnnotation]
     extra: dict[str, Any] = field(default_factory=dict)
+    root: Path | None = None
 
     @property
     def layout_seed(self) -> int | None:
         return self.extra.get("layout_seed")
 
     def depth_path(self) -> Path | None:
+        """The frame's depth PNG (resolved like the image), or None when the file names none."""
         name = self.extra.get("depth_file")
-        return self.path.parent.parent / name if name else None
+        return (self.root or self.path.parent) / name if name else None
 
 
 @dataclass
@@ -158,7 +160,7 @@ def load_coco(path: str | Path, images_dir: str | Path | None = None, allow_miss
         if image_id in images:
             raise _fail(path, f"image id {image_id} appears twice")
         extra = {k: v for k, v in im.items() if k not in ("id", "file_name", "width", "height")}
-        images[image_id] = CocoImage(image_id, base / name, width, height, [], extra)
+        images[image_id] = CocoImage(image_id, base / name, width, height, [], extra, base)
     missing = 0
     for i, ann in enumerate(data.get("annotations") or []):
         if not isinstance(ann, dict):

@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from harvest_bt.drivers.detectors import detector_type
+from harvest_bt.drivers.detectors import detector_type, make_learned_detector
 from harvest_bt.drivers.profiles import Profile
 from harvest_bt.drivers.sim import presets as sim_layouts
 from harvest_bt.method.params import EXECUTION
@@ -297,6 +297,9 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     base_profile = session.profile
     if "layout" not in base_profile.config or "policy" not in base_profile.config:
         raise ValueError(f"profile '{base_profile.name}' has no layouts/policy: the evaluation needs the sim profile")
+    detector_config = base_profile.config.get("detector")
+    if detector_type(detector_config) == "learned":
+        make_learned_detector(detector_config)  # a checkpoint that does not load fails here, once
     session.with_params(max_attempts=1)  # the per-episode override is valid for this tree
     overrides = session.overrides
     plan = episode_plan(seeds, max_rounds, layouts)

@@ -117,3 +117,11 @@ def test_write_is_atomic_and_readable(tmp_path):
     assert not (tmp_path / "w.json.tmp").exists()
     data = load_coco(path)
     assert np.array_equal(data.images[0].annotations[0].mask(8, 10), m)
+
+
+def test_image_and_depth_files_resolve_against_the_images_folder(tmp_path):
+    images = [{"id": 1, "file_name": "cam/left/a.png", "width": 10, "height": 8, "depth_file": "depth/a.png"}]
+    path = _file(tmp_path, [], images=images)
+    image = load_coco(path, images_dir=tmp_path / "frames").images[0]
+    assert image.path == tmp_path / "frames" / "cam" / "left" / "a.png"
+    assert image.depth_path() == tmp_path / "frames" / "depth" / "a.png"

@@ -57,5 +57,11 @@ def test_bad_input_is_one_line_exit_2(tmp_path, sets, capsys):
     _one_line_exit_2(capsys, ["eval-detector", "shipped:nope", "--coco", str(val), "--out", str(tmp_path / "e")],
                      "no shipped detector 'nope'")
     _one_line_exit_2(capsys, ["export-detector", str(tmp_path), "--out", str(tmp_path / "x")], "no detector checkpoint")
+    _one_line_exit_2(capsys, ["run", "harvest", "--detector", str(tmp_path / "nockpt"), "--out", str(tmp_path / "r")],
+                     "detector checkpoint not found")
+    _one_line_exit_2(capsys, ["eval", "--methods", "demonstrator", "--cases", "1", "--detector", "shipped:nope",
+                              "--out", str(tmp_path / "ev2")], "no shipped detector 'nope'")
+    _one_line_exit_2(capsys, ["run", "harvest", "--profile", "mock", "--detector", "ground_truth"],
+                     "takes no --detector")
     _one_line_exit_2(capsys, ["render-frames", "--frames", "0", "--out", str(tmp_path / "f")], "--frames must be ≥ 1")
     _one_line_exit_2(capsys, ["render-frames", "--frames", "2", "--seed", "-1", "--out", str(tmp_path / "f")], "--seed")

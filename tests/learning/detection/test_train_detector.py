@@ -102,3 +102,19 @@ def test_init_from_a_checkpoint_or_a_weights_file(tmp_path, sets):
                          progress=False)
     assert run["step"] == 2
     assert json.loads((tmp_path / "ft" / "log.jsonl").read_text().splitlines()[0])["event"] == "init"
+
+
+def test_torchvision_coco_weights_fit_the_papers_model(tmp_path):
+    """What a user with torchvision's COCO Mask R-CNN weights on disk gets: everything but the
+    91-class predictors (a state dict of torchvision's own model stands in for the file)."""
+    from torchvision.models.detection import maskrcnn_resnet50_fpn
+
+    from harvest_bt.detection.model import config_for
+
+    torch.save(maskrcnn_resnet50_fpn(weights=None, weights_backbone=None).state_dict(), tmp_path / "coco.pth")
+    model = build_model(config_for("resnet50_fpn"))
+    note = init_weights(model, tmp_path / "coco.pth")
+    own = model.state_dict()
+    backbone = [k for k in own if k.startswith("backbone.")]
+    assert note["tensors_loaded"] >= len(backbone) + 10
+    assert note["tensors_loaded"] < note["tensors_total"]  # the keypoint branch and the 2-class predictors stay
