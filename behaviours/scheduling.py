@@ -40,7 +40,7 @@ class _StartsAttempts(HarvestBehaviour):
         self.write(bbk.FAILURE_REASON, None)
         referee = self.drivers.referee
         if referee is not None:
-            referee.begin_attempt(candidate.source_id)
+            referee.begin_attempt(candidate.source_id, np.asarray(candidate.P_B, float))
         self.feedback_message = (f"target {candidate.source_id if candidate.source_id is not None else '?'}"
                                  f" φ={candidate.phi:.2f} J={candidate.priority if candidate.priority is not None else float('nan'):.3f}")
 

@@ -169,7 +169,9 @@ class Referee(Protocol):
     which need not mean none is left).
     """
 
-    def begin_attempt(self, source_id: int | None) -> None: ...
+    def begin_attempt(self, source_id: int | None, P_selected: np.ndarray | None = None) -> None:
+        """The attempt on the scheduled fruit starts: ``source_id`` when the detector knows it,
+        else the referee finds the fruit at the selected harvest point ``P_selected`` (B)."""
 
     def judge(self, tree_outcome: str, tree_reason: str | None) -> dict: ...
 

@@ -279,7 +279,7 @@ class MockReferee:
         self.target: int | None = None
         self.binned_before: set[int] = set()
 
-    def begin_attempt(self, source_id: int | None) -> None:
+    def begin_attempt(self, source_id: int | None, P_selected: np.ndarray | None = None) -> None:
         self.target = source_id
         self.binned_before = {f.id for f in self.scene.fruits if f.in_bin}
         self.gripper.closed_empty = False

@@ -150,6 +150,10 @@ class SimGroundTruthDetector:
         return detections
 
 
+#: how far a selected harvest point may lie from a fruit's surface for the referee to call it that fruit (m)
+IDENTIFY_DISTANCE = 0.03
+
+
 class SimReferee:
     """Scores an attempt from the world's ground truth by the paper's definitions (Section IV-B).
 
@@ -178,7 +182,12 @@ class SimReferee:
         self._hand_before: dict | None = None
         self.knock_off: dict | None = None
 
-    def begin_attempt(self, source_id: int | None) -> None:
+    def begin_attempt(self, source_id: int | None, P_selected: np.ndarray | None = None) -> None:
+        """Start scoring an attempt on ``source_id``; a learned detector knows no ids, so then the
+        target is the fruit on the tree whose body is nearest ``P_selected`` (within
+        :data:`IDENTIFY_DISTANCE` of its surface; none: the scheduled "fruit" was not one)."""
+        if source_id is None and P_selected is not None:
+            source_id = self.fruit_at(P_selected)
         self.target = source_id
         self.min_distance = np.inf
         self.knocked, self.grasped, self.closed_empty = set(), set(), False
@@ -186,6 +195,16 @@ class SimReferee:
         self._binned_before = set(self.world.fruits_in_bin())
         self._t_begin = self.world.time
         self._hand_before, self.knock_off = None, None
+
+    def fruit_at(self, P: np.ndarray) -> int | None:
+        """The attached fruit whose surface is nearest ``P`` (B), if within :data:`IDENTIFY_DISTANCE`."""
+        w = self.world
+        best, best_d = None, IDENTIFY_DISTANCE
+        for fid in w.fruits_attached():
+            d = abs(float(np.linalg.norm(np.asarray(P, float) - w.fruit_centre(fid))) - w.fruit_radius(fid))
+            if d <= best_d:
+                best, best_d = fid, d
+        return best
 
     def hand_at_target(self) -> dict:
         """The hand against the target's true harvest point P, in the approach frame at P:
@@ -232,7 +251,7 @@ class SimReferee:
         binned = set(self.world.fruits_in_bin()) - self._binned_before
         success = self.target in binned
         approach = bool(self.min_distance <= self.approach_distance)
-        verdict = {"success": bool(success), "approach": approach, "reason": None,
+        verdict = {"fruit_id": self.target, "success": bool(success), "approach": approach, "reason": None,
                    "knocked_off": sorted(self.knocked), "min_distance_m": round(float(self.min_distance), 4),
                    "knock_off": self.knock_off}
         if success:

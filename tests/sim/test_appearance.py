@@ -124,3 +124,23 @@ def test_a_randomised_sim_profile_renders_and_annotates(tmp_path):
             default.close()
     finally:
         drivers.close()
+
+
+def test_the_referee_finds_the_scheduled_fruit_without_an_id():
+    """A learned detector knows no fruit ids: the referee takes the fruit at the selected point."""
+    from harvest_bt.drivers.sim.groundtruth import annotated_harvest_point
+    from harvest_bt.drivers.sim.profile import build
+
+    drivers = build({"layout": "sparse", "detector": {"type": "ground_truth"}, "policy": {"type": "demonstrator"}})
+    try:
+        world, referee = drivers.extras["world"], drivers.referee
+        for fid in world.fruit_ids:
+            P = annotated_harvest_point(world.fruit_centre(fid), world.fruit_radius(fid), world.fruit_stem_anchor(fid))
+            referee.begin_attempt(None, P + np.array([0.0, 0.0, 0.01]))
+            assert referee.target == fid
+        referee.begin_attempt(None, np.array([0.3, 0.0, 1.0]))   # nothing there
+        assert referee.target is None and referee.judge("failure", "budget exceeded")["fruit_id"] is None
+        referee.begin_attempt(3, None)
+        assert referee.target == 3
+    finally:
+        drivers.close()

@@ -105,14 +105,27 @@ class BatchOrder:
         return out
 
 
+def load_batch(data: CocoSet, order: BatchOrder, step: int) -> tuple[list, list]:
+    """Batch ``step``: (images, targets) as torchvision takes them."""
+    images, targets = [], []
+    for index, flip in order.batch(step):
+        image, target = to_torch(*target_of(data.images[index], flip))
+        images.append(image)
+        targets.append(target)
+    return images, targets
+
+
 def batches(data: CocoSet, order: BatchOrder, first_step: int) -> Iterator[tuple[list, list]]:
-    """Batches from ``first_step`` on: (images, targets) as torchvision takes them."""
-    step = first_step
-    while True:
-        images, targets = [], []
-        for index, flip in order.batch(step):
-            image, target = to_torch(*target_of(data.images[index], flip))
-            images.append(image)
-            targets.append(target)
-        yield images, targets
-        step += 1
+    """Batches from ``first_step`` on. The next batch is read in a thread while the current one
+    trains (image decoding and RLE masks release the GIL), on the core the network's single-threaded
+    parts (RoIAlign) leave idle; the batches are the same as read one after another."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="detector-data") as pool:
+        pending = pool.submit(load_batch, data, order, first_step)
+        step = first_step
+        while True:
+            batch = pending.result()
+            step += 1
+            pending = pool.submit(load_batch, data, order, step)
+            yield batch

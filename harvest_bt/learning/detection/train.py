@@ -267,6 +267,7 @@ def _loop(model, optimizer, order: BatchOrder, train_set: CocoSet, val_set: Coco
         interrupted = True
         _save(model, optimizer, cfg, out, step, best, run, last_final=(val_set is None))
     finally:
+        data.close()
         bar.close()
     return {"out": str(out), "step": step, "steps": opts.steps, "interrupted": interrupted,
             "wall_s": time.perf_counter() - start, "val": last_val, "best_score": best}
