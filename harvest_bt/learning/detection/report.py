@@ -23,6 +23,10 @@ def _fmt(value: Any, scale: float = 1.0, digits: int = 2) -> str:
     return "–" if value is None else f"{value * scale:.{digits}f}"
 
 
+def _pct(value: Any) -> str:
+    return "–" if value is None else f"{100 * value:.1f} %"
+
+
 def markdown(summary: dict[str, Any], title: str) -> str:
     """The figures as two Markdown tables: overall, and by occlusion bin."""
     s = summary
@@ -31,14 +35,14 @@ def markdown(summary: dict[str, Any], title: str) -> str:
              f"inference {_fmt(s['inference_ms_per_frame'], digits=0)} ms/frame on this machine.", "",
              "| mask AP | mask AP50 | recall@c_min | precision@c_min | HP error px (median / p90) | HP error mm (median / p90) | kept by eq. (5) |",
              "|---|---|---|---|---|---|---|",
-             f"| {_fmt(s['mask_ap'], digits=3)} | {_fmt(s['mask_ap50'], digits=3)} | {_fmt(s['recall_at_c_min'], 100, 1)} % | "
-             f"{_fmt(s['precision_at_c_min'], 100, 1)} % | {_fmt(s['hp_error_px_median'])} / {_fmt(s['hp_error_px_p90'])} | "
-             f"{_fmt(s['hp_error_mm_median'])} / {_fmt(s['hp_error_mm_p90'])} | {_fmt(s['kept_by_eq5'], 100, 1)} % |", "",
+             f"| {_fmt(s['mask_ap'], digits=3)} | {_fmt(s['mask_ap50'], digits=3)} | {_pct(s['recall_at_c_min'])} | "
+             f"{_pct(s['precision_at_c_min'])} | {_fmt(s['hp_error_px_median'])} / {_fmt(s['hp_error_px_p90'])} | "
+             f"{_fmt(s['hp_error_mm_median'])} / {_fmt(s['hp_error_mm_p90'])} | {_pct(s['kept_by_eq5'])} |", "",
              "| φ | fruits | recall@c_min | HP error px (median) | HP error mm (median) |", "|---|---|---|---|---|"]
     rows = [(f"[{lo:.2f}, {hi:.2f}{']' if hi == 1.0 else ')'}", b) for b in s["phi_bins"] for lo, hi in [b["phi"]]]
     rows.append(("≥ 0.5", s["phi_at_least_0.5"]))
     for label, b in rows:
-        lines.append(f"| {label} | {b['n']} | {_fmt(b['recall_at_c_min'], 100, 1)} % | {_fmt(b['hp_error_px_median'])} | "
+        lines.append(f"| {label} | {b['n']} | {_pct(b['recall_at_c_min'])} | {_fmt(b['hp_error_px_median'])} | "
                      f"{_fmt(b['hp_error_mm_median'])} |")
     return "\n".join(lines) + "\n"
 
