@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harvest_bt.detection.checkpoints import load_detector, resolve_detector
+from harvest_bt.detection.checkpoints import DEFAULT_DETECTOR, load_detector, resolve_detector
 from harvest_bt.detection.inference import predict
 from harvest_bt.interfaces import FrameError
 from harvest_bt.types import Detection, RGBDFrame
@@ -57,7 +57,7 @@ class LearnedDetector:
     """Detector driver over a trained checkpoint. ``mask_threshold``: soft-mask level kept as the
     instance mask; ``min_pixels``: smaller masks are dropped (no depth median comes of them)."""
 
-    def __init__(self, checkpoint: str = "shipped:hp-detector", mask_threshold: float = 0.5,
+    def __init__(self, checkpoint: str = DEFAULT_DETECTOR, mask_threshold: float = 0.5,
                  min_pixels: int = 20) -> None:
         folder = resolve_detector(checkpoint)
         weights = folder / "model.safetensors"

@@ -62,3 +62,16 @@ def mock_drivers(**kwargs):
 
 
 PROFILE_PARAMS = dict(MOCK_PROFILE["params"])
+
+#: the sim's ground-truth detector: the renderer's masks and harvest points with the world's fruit ids,
+#: fast and independent of a trained model (the learned default has its own tests)
+GROUND_TRUTH = {"type": "ground_truth"}
+
+
+def sim_profile(**config):
+    """The sim profile on the ground-truth detector, with any other config entries replaced."""
+    from harvest_bt.drivers.profiles import load_profile
+
+    profile = load_profile("sim")
+    profile.config.update({"detector": dict(GROUND_TRUTH), **config})
+    return profile

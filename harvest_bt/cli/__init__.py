@@ -208,6 +208,7 @@ def _run_config(args: argparse.Namespace, profile: Any) -> dict[str, Any]:
 
 
 def cmd_collect(args: argparse.Namespace) -> int:
+    from harvest_bt.detection.checkpoints import DetectorCheckpointError
     from harvest_bt.learning.collection.collect import collect
 
     options = {"overwrite": args.overwrite, "masks": not args.no_masks, "profile": args.profile,
@@ -216,6 +217,13 @@ def cmd_collect(args: argparse.Namespace) -> int:
         options["image_shape"] = tuple(args.image_shape)
     if args.learner:
         options["learner"] = args.learner
+    if args.detector is not None:
+        from harvest_bt.drivers.profiles import load_profile
+
+        try:
+            options["detector"] = detector_edit(args.detector, load_profile(args.profile))
+        except ValueError as err:  # ProfileError
+            raise UsageError(str(err)) from err
     if args.offset:
         if args.learner:
             raise UsageError("--offset and --learner: one learner per collection (the offset demonstrator or a checkpoint)")
@@ -229,7 +237,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
     try:
         report = collect(Path(args.out), args.episodes, seed=args.seed, resume=not args.no_resume,
                          progress=True, **options)
-    except (FileExistsError, FileNotFoundError, ValueError) as err:  # ProfileError is a ValueError
+    except (FileExistsError, FileNotFoundError, ValueError, DetectorCheckpointError) as err:  # ProfileError: a ValueError
         raise UsageError(str(err)) from err
     print(report.format())
     return 130 if report.interrupted else (0 if report.complete else EXIT_FAULT)
@@ -397,6 +405,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="attempts per canopy (default 1: a first attempt on a fresh canopy); N > 1 runs the harvest "
                         "tree on to N attempts and keeps every successful one as an episode (with --learner: every "
                         "attempt handed over, each at its own step)")
+    p.add_argument("--detector", default=None, metavar="CHECKPOINT",
+                   help="the detector e_t is recorded from, instead of the profile's: a detector checkpoint, "
+                        "shipped:NAME, or 'ground_truth' (how the shipped policy's demonstrations were recorded)")
     p.add_argument("--no-resume", action="store_true", help="refuse an existing dataset instead of continuing it")
     p.add_argument("--overwrite", action="store_true", help="delete an existing dataset first")
     p.add_argument("--image-shape", type=int, nargs=2, metavar=("H", "W"), help="recorded image size (default 96 128)")

@@ -21,6 +21,8 @@ WEIGHTS_FILE = "model.safetensors"
 FORMAT = "harvest-bt detector 1"
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "models"
 SHIPPED_PREFIX = "shipped:"
+#: the detector a learned-detector config without a checkpoint loads (the one that ships)
+DEFAULT_DETECTOR = "shipped:hp-detector"
 #: the sub-folders of a train-detector output that hold checkpoints, in the order they are preferred
 RUN_CHECKPOINTS = ("best", "model")
 

@@ -8,15 +8,14 @@ import json
 import numpy as np
 import pytest
 
-from harvest_bt.drivers.profiles import load_profile
+from conftest import sim_profile
 from harvest_bt.run import run_tree
 from harvest_bt.trace import check_limits
 
 
 def sim_run(library, tmp_path, layout="moderate", seed=None, **params):
-    profile = load_profile("sim")
-    profile.config["policy"] = {"type": "demonstrator"}  # the scripted one, not the shipped ACT
-    profile.config["layout"] = layout
+    # the scripted demonstrator, not the shipped ACT
+    profile = sim_profile(policy={"type": "demonstrator"}, layout=layout)
     drivers = profile.build(seed=seed)
     report = run_tree(library, "harvest", drivers, out_dir=tmp_path, overrides=params)
     assert report.error is None, report.error
@@ -47,6 +46,22 @@ def test_the_same_seed_gives_the_same_attempts(library, tmp_path):
     assert a.attempts == b.attempts
 
 
+def test_the_readme_run_sees_with_the_shipped_learned_detector(tmp_path, capsys):
+    """`harvest-bt run harvest` as a newcomer runs it (one attempt): the sim profile's default eye is
+    the shipped Mask R-CNN, the output says so, and the attempt it schedules from the model's
+    detections is scored on the fruit the referee finds at the selected harvest point."""
+    from harvest_bt.cli import main
+    from harvest_bt.drivers.profiles import load_profile
+
+    assert load_profile("sim").config["detector"] == {"type": "learned", "checkpoint": "shipped:hp-detector"}
+    assert main(["run", "harvest", "--set", "max_attempts=1", "--out", str(tmp_path)]) == 0
+    printed = capsys.readouterr().out
+    assert "detector: learned (shipped:hp-detector, mobilenet_v3_large_fpn) (LearnedDetector)" in printed
+    [attempt] = json.loads((tmp_path / "attempts.json").read_text())
+    assert attempt["fruit_id"] is not None and attempt["approach"], attempt
+    assert len(list((tmp_path / "overlays").glob("query_*.png"))) >= 1
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("layout", ["sparse", "moderate", "dense", "clustered"])
 def test_the_presets_are_harvested_with_at_least_90_percent_success(library, tmp_path, layout):
@@ -75,8 +90,7 @@ class ExplodingAfterOneChunk:
 
 
 def test_a_nan_chunk_fails_the_attempt_and_a_crash_halts_with_the_arm_at_rest(library, tmp_path):
-    profile = load_profile("sim")
-    profile.config["policy"] = {"type": "demonstrator"}  # the scripted one, not the shipped ACT
+    profile = sim_profile(policy={"type": "demonstrator"})  # the scripted one, not the shipped ACT
     drivers = profile.build()
     drivers.policy = ExplodingAfterOneChunk(drivers.policy)
     report = run_tree(library, "harvest", drivers, out_dir=tmp_path)

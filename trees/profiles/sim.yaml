@@ -1,4 +1,4 @@
-description: "MuJoCo simulated canopy: the harvest arm with a wrist RGB-D camera (D405-like, 640x480), an artificial citrus tree with sprung leaves and magnet-held oranges, a bin; ground-truth detector with noise and dropout; the shipped HarvestPoint-ACT checkpoint as the policy (--policy demonstrator: the scripted demonstrator)."
+description: "MuJoCo simulated canopy: the harvest arm with a wrist RGB-D camera (D405-like, 640x480), an artificial citrus tree with sprung leaves and magnet-held oranges, a bin; the shipped learned detector (Mask R-CNN with the harvest-point keypoint, --detector ground_truth: the sim's own masks and harvest points, degraded); the shipped HarvestPoint-ACT checkpoint as the policy (--policy demonstrator: the scripted demonstrator)."
 backend: harvest_bt.drivers.sim.profile:build
 params: {}                  # the paper's k = 50, 12 Hz, 10 s attempt budget (trees/params.yaml)
 config:
@@ -7,7 +7,8 @@ config:
   servo_rate: 120.0         # Hz, Ruckig-smoothed joint setpoints
   camera: {width: 640, height: 480, fx: 386.0, fy: 386.0, cx: 320.0, cy: 240.0, near: 0.07, far: 1.5,
            depth_noise: 0.001, edge_holes: 2}
-  detector: {type: ground_truth, pixel_noise: 1.0, confidence: 0.95, confidence_noise: 0.02, dropout: 0.05, min_pixels: 150}
+  detector: {type: learned, checkpoint: "shipped:hp-detector"}  # harvest_bt/models/hp-detector (MODEL_CARD.md); or
+                            # {type: ground_truth}: the renderer's masks and harvest points, 1 px noise, 5 % dropout
   lost_frame_rate: 0.0
   policy: {type: act, checkpoint: "shipped:hp-act"}   # harvest_bt/models/hp-act (MODEL_CARD.md); or {type: demonstrator}
   demonstrator: {speed: 0.08, noise: 0.0, rot_speed: 0.2, turn_zone: 0.08}  # the scripted demonstrator's options

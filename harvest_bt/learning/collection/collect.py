@@ -68,6 +68,7 @@ from typing import Any
 
 import numpy as np
 
+from harvest_bt.drivers.detectors import detector_type, make_learned_detector
 from harvest_bt.drivers.sim.generator import MIXED_CANOPY, mixed_canopy_params
 from harvest_bt.policy.features import DEFAULT_IMAGE_SHAPE
 from harvest_bt.session import Session
@@ -97,6 +98,7 @@ OPTIONS = {
     "tree": "harvest",
     "profile": "sim",
     "config": None,                       # dict merged into the profile's config (one level deep)
+    "detector": None,                     # the detector config e_t comes from (default: the profile's, under config)
     "params": None,                       # tree parameter overrides (max_attempts is ``attempts``)
     "attempts": 1,                        # attempts per canopy: 1 = a first attempt on a fresh canopy; N > 1 runs
                                           # the harvest tree on to N attempts and keeps every successful one
@@ -207,6 +209,8 @@ def _run_try(index: int, seed: int, session: Session, settings: dict[str, Any], 
     if "policy" in session.profile.config:
         edits["policy"] = {"type": "demonstrator"}  # the demonstrations are the scripted demonstrator's
     try_session = session.with_config(edits).with_config(settings["config"] or {}, merge=True)
+    if settings["detector"] is not None:
+        try_session = try_session.with_config({"detector": settings["detector"]})
     try:
         drivers = try_session.open_drivers(seed=seed)
     except ValueError as err:  # e.g. a generated layout whose fruits do not fit
@@ -361,7 +365,17 @@ def _identity(settings: dict[str, Any]) -> dict[str, Any]:
             "image_shape": list(settings["image_shape"]), "use_videos": bool(settings["use_videos"]),
             "masks": bool(settings["masks"]),
             "fps": FPS, "task": TASK, "demonstrator": settings.get("demonstrator"), **_learner_identity(settings),
-            **_layouts_identity(settings), **({"attempts": settings["attempts"]} if settings["attempts"] > 1 else {})}
+            **_layouts_identity(settings), **_detector_identity(settings),
+            **({"attempts": settings["attempts"]} if settings["attempts"] > 1 else {})}
+
+
+def _detector_identity(settings: dict[str, Any]) -> dict[str, Any]:
+    """The detector that e_t comes from (nothing for the sim's ground truth, so datasets collected
+    before the learned detector existed, all on the ground truth, resume with ``--detector ground_truth``)."""
+    detector = settings["effective_detector"]
+    if detector is None or detector_type(detector) == "ground_truth":
+        return {}
+    return {"detector": detector}
 
 
 def _layouts_identity(settings: dict[str, Any]) -> dict[str, Any]:
@@ -437,7 +451,11 @@ def _collect(out_dir: Path, episodes: int, seed: int, resume: bool, progress: bo
 
         learner = LeRobotPolicy.from_checkpoint(settings["learner"])
 
-    # the demonstrator's options as the tries will build it (the profile's, under config overrides)
+    # the detector and the demonstrator's options as the tries will build them (the profile's, under overrides)
+    settings["effective_detector"] = (settings["detector"] or (settings["config"] or {}).get("detector")
+                                      or session.profile.config.get("detector"))
+    if _detector_identity(settings):  # a learned detector's checkpoint that does not load fails here
+        make_learned_detector(settings["effective_detector"])
     settings["demonstrator"] = {**(session.profile.config.get("demonstrator") or {}),
                                 **((settings["config"] or {}).get("demonstrator") or {})}
     dataset, next_try, have = open_collection(out_dir, settings, _identity(settings), resume)

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from harvest_bt.detection.checkpoints import DEFAULT_DETECTOR
 from harvest_bt.drivers.detectors import detector_type, make_learned_detector
 from harvest_bt.drivers.profiles import Profile
 from harvest_bt.drivers.sim import presets as sim_layouts
@@ -129,7 +130,7 @@ def describe_detector(config: dict[str, Any] | None) -> str:
     """The profile's detector in a few words: "learned (CKPT)" or "ground truth"."""
     config = dict(config or {})
     if detector_type(config) == "learned":
-        return f"learned ({config.get('checkpoint', 'shipped:hp-detector')})"
+        return f"learned ({config.get('checkpoint', DEFAULT_DETECTOR)})"
     return "ground truth"
 
 

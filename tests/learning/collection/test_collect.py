@@ -11,9 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harvest_bt.drivers.profiles import load_profile
+from conftest import GROUND_TRUTH, sim_profile
 from harvest_bt.drivers.sim.generator import mixed_canopy_params
-from harvest_bt.learning.collection.collect import PRESET_SEEDS, CollectReport, collect, episode_seed
+from harvest_bt.learning.collection.collect import PRESET_SEEDS, CollectReport, episode_seed
+from harvest_bt.learning.collection.collect import collect as _collect
 from harvest_bt.learning.collection.dataset import CHECKPOINT_FILE, LOG_FILE
 from harvest_bt.learning.collection.recorder import DemoRecorder
 from harvest_bt.learning.collection.schema import (ACTION_NAMES, DATASET_FEATURES, ENV_NAMES, FPS, REPO_ID,
@@ -23,6 +24,12 @@ from harvest_bt.run import run_tree
 
 SHAPE = (48, 64)  # small images keep the test fast; the default is 240×320
 K = 50            # actions per policy query (trees/params.yaml)
+
+
+def collect(out_dir, episodes, **options):
+    """:func:`~harvest_bt.learning.collection.collect.collect` on the sim's ground-truth detector
+    (fast, and what these tests are not about; the learned default is tested in test_collect_detector)."""
+    return _collect(out_dir, episodes, **{"detector": GROUND_TRUTH, **options})
 
 
 def test_features_and_seeds():
@@ -65,9 +72,7 @@ class Spy:
 
 
 def sim_drivers(seed):
-    profile = load_profile("sim")
-    profile.config["policy"] = {"type": "demonstrator"}  # the scripted one, not the shipped ACT
-    profile.config["layout"] = None
+    profile = sim_profile(policy={"type": "demonstrator"}, layout=None)  # the scripted one, not the shipped ACT
     return profile.build(seed=seed)
 
 
@@ -264,3 +269,26 @@ def test_multi_attempt_collection_keeps_every_successful_attempt_as_its_own_epis
     with pytest.raises(ValueError, match="take one attempt per canopy"):
         collect(tmp_path / "bad", 1, progress=False, attempts=2, offset=(0.01, 0.02))
     assert not (tmp_path / "bad").exists()
+
+
+def test_collect_detector(tmp_path, capsys):
+    """e_t is recorded from the profile's detector (the shipped learned one by default), which is part
+    of what a collection resumes with: a dataset recorded on the ground truth, as every one before the
+    learned detector was, refuses the learned default and resumes with ``--detector ground_truth``."""
+    from harvest_bt.cli import main
+
+    learned = tmp_path / "learned"
+    report = _collect(learned, 1, seed=0, progress=False, image_shape=SHAPE, masks=False, max_tries=0)
+    assert report.total_episodes == 0
+    recorded = json.loads((learned / "collect_config.json").read_text())
+    assert recorded["detector"] == {"type": "learned", "checkpoint": "shipped:hp-detector"}
+    truth = tmp_path / "truth"
+    collect(truth, 1, seed=0, progress=False, image_shape=SHAPE, masks=False, max_tries=0)
+    assert "detector" not in json.loads((truth / "collect_config.json").read_text())
+    with pytest.raises(ValueError, match="other settings \\(detector: None → {'type': 'learned'"):
+        _collect(truth, 1, seed=0, progress=False, image_shape=SHAPE, masks=False, max_tries=0)
+    argv = ["collect", "--episodes", "0", "--out", str(truth), "--image-shape", "48", "64", "--no-masks"]
+    assert main(argv + ["--detector", "ground_truth"]) == 0  # resumed: the same settings
+    capsys.readouterr()
+    assert main(argv + ["--detector", str(tmp_path / "no-such-detector")]) == 2
+    assert "no-such-detector" in capsys.readouterr().err

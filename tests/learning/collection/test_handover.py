@@ -8,7 +8,9 @@ import json
 import numpy as np
 import pytest
 
-from harvest_bt.learning.collection.collect import collect, handover_step
+from conftest import GROUND_TRUTH
+from harvest_bt.learning.collection.collect import collect as _collect
+from harvest_bt.learning.collection.collect import handover_step
 from harvest_bt.learning.collection.dataset import LOG_FILE
 from harvest_bt.learning.collection.handover import (AttemptProgress, HandoverPolicy, OffsetDemonstrator,
                                                     draw_offset, offset_vector, state_after)
@@ -16,6 +18,12 @@ from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
 from harvest_bt.policy.features import ENV_KEY, STATE_KEY
 
 SHAPE = (48, 64)
+
+
+def collect(out_dir, episodes, **options):
+    """:func:`~harvest_bt.learning.collection.collect.collect` on the sim's ground-truth detector
+    (fast, and what these tests are not about; the learned default is tested in test_collect_detector)."""
+    return _collect(out_dir, episodes, **{"detector": GROUND_TRUTH, **options})
 
 
 def test_state_after_adds_the_displacements_and_composes_the_rotations():
@@ -338,7 +346,7 @@ def test_collect_takes_a_profile_file_whose_demonstrator_options_it_records(tmp_
     older = tmp_path / "sim-v1.yaml"
     older.write_text(yaml.safe_dump(data))
     assert main(["collect", "--episodes", "1", "--out", str(tmp_path / "d"), "--seed", "3", "--profile", str(older),
-                 "--image-shape", "48", "64", "--no-masks", "--layouts", "fixed"]) == 0
+                 "--image-shape", "48", "64", "--no-masks", "--layouts", "fixed", "--detector", "ground_truth"]) == 0
     config = json.loads((tmp_path / "d" / "collect_config.json").read_text())
     assert config["profile"] == str(older) and config["demonstrator"]["rot_speed"] == 0.8
     assert "layouts" not in config  # as the datasets collected before mixed canopies existed

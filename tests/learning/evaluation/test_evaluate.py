@@ -10,6 +10,7 @@ from pathlib import Path
 import cv2
 import pytest
 
+from conftest import sim_profile
 from harvest_bt.learning.evaluation import evaluate as ev
 from harvest_bt.learning.evaluation import tables as tb
 from harvest_bt.metrics import summarise
@@ -45,7 +46,8 @@ def evaluated(tmp_path_factory):
     out = tmp_path_factory.mktemp("eval")
     try:
         report = ev.evaluate({"demonstrator": None, "missing": str(out / "no-such-checkpoint"),
-                              "crashy": "crashing-policy"}, out, cases=3, seed=0, progress=False)
+                              "crashy": "crashing-policy"}, out, cases=3, seed=0, progress=False,
+                             profile=sim_profile())
     finally:
         mp.undo()
     return report, out
@@ -168,7 +170,8 @@ def test_layout_sets_and_named_layouts():
 
 
 def test_eval_runs_on_the_occlusion_layouts(tmp_path):
-    report = ev.evaluate({"demonstrator": None}, tmp_path, cases=2, layouts=("occlusion-3",), progress=False)
+    report = ev.evaluate({"demonstrator": None}, tmp_path, cases=2, layouts=("occlusion-3",), progress=False,
+                         profile=sim_profile())
     attempts = report.methods["demonstrator"].attempts
     assert len(attempts) == 2 and {a["layout"] for a in attempts} == {"occlusion-3"}
     assert json.loads((tmp_path / "eval.json").read_text())["layouts"] == ["occlusion-3"]

@@ -95,8 +95,9 @@ def test_eval_queries_show_a_policy_that_ignores_the_offset(tmp_path):
     """A 'checkpoint' that is the demonstrator aiming 1.5 cm sideways: it comes in parallel to the
     line (gain ≈ 0) where the demonstrator converges on it (≈ 1)."""
     from harvest_bt import session as session_module  # where the evaluation makes its policies
-    from harvest_bt.learning.evaluation import evaluate as ev
+    from conftest import sim_profile
     from harvest_bt.learning.collection.handover import OffsetDemonstrator
+    from harvest_bt.learning.evaluation import evaluate as ev
 
     real = session_module.make_policy
 
@@ -108,7 +109,8 @@ def test_eval_queries_show_a_policy_that_ignores_the_offset(tmp_path):
     mp = pytest.MonkeyPatch()
     mp.setattr(session_module, "make_policy", make_policy)
     try:
-        ev.evaluate({"offset": "offset-policy", "demo": None}, tmp_path, cases=2, seed=0, progress=False, queries=True)
+        ev.evaluate({"offset": "offset-policy", "demo": None}, tmp_path, cases=2, seed=0, progress=False, queries=True,
+                    profile=sim_profile())
     finally:
         mp.undo()
     rows = [json.loads(line) for line in (tmp_path / "offset" / "queries.jsonl").read_text().splitlines()]
