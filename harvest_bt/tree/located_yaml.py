@@ -8,7 +8,10 @@ items); scalars stay plain Python values (their marks live in the enclosing cont
 constructed by the SafeLoader itself, so YAML 1.1 typing (ints, floats, bools, null) is PyYAML's.
 
 Faults become :class:`~harvest_bt.tree.errors.TreeError`: syntax errors at the problem mark, duplicate
-mapping keys, non-scalar keys, merge keys (``<<``), unsupported tags, an empty file.
+mapping keys, non-scalar keys, merge keys (``<<``), unsupported tags, an empty file, nesting deeper
+than :data:`MAX_DEPTH` (PyYAML composes recursively: deeper would overflow Python's stack), and a
+document whose aliases expand past :data:`MAX_VALUES` values (aliases of lists of aliases grow
+exponentially, the "billion laughs"; it is refused before anything is expanded).
 """
 
 from __future__ import annotations
@@ -24,6 +27,11 @@ from .errors import TreeError
 _MAP_TAG = "tag:yaml.org,2002:map"
 _SEQ_TAG = "tag:yaml.org,2002:seq"
 _MERGE_TAG = "tag:yaml.org,2002:merge"
+
+#: the deepest nesting of mappings and sequences a file may have (the harvest tree needs about 45)
+MAX_DEPTH = 200
+#: the most values (scalars and containers) a document may hold once its aliases are expanded
+MAX_VALUES = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -67,13 +75,52 @@ class Document:
     errors: list[TreeError] = field(default_factory=list)
 
 
+class _DepthLimitedLoader(yaml.SafeLoader):
+    """PyYAML's SafeLoader, refusing to compose collections nested deeper than :data:`MAX_DEPTH`."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                raise yaml.composer.ComposerError(None, None, f"nested deeper than {MAX_DEPTH} levels",
+                                                  self.peek_event().start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+def _expanded_size(root: yaml.Node) -> int:
+    """How many values the node graph holds with every alias expanded (each shared node counted
+    once per use), computed once per distinct node."""
+    sizes: dict[int, int] = {}
+
+    def size(node: yaml.Node) -> int:
+        if isinstance(node, yaml.ScalarNode):
+            return 1
+        known = sizes.get(id(node))
+        if known is None:
+            children = node.value if isinstance(node, yaml.SequenceNode) else [n for pair in node.value for n in pair]
+            known = sizes[id(node)] = 1 + sum(size(child) for child in children)
+        return known
+
+    return size(root)
+
+
 def parse(text: str, file: str) -> Document:
     """Parse one YAML document; ``file`` is the name used in marks and errors."""
-    loader = yaml.SafeLoader(text)
+    loader = _DepthLimitedLoader(text)
     try:
         node = loader.get_single_node()
         if node is None:
             return Document(errors=[TreeError(file, 1, 1, "", "file is empty")])
+        if _expanded_size(node) > MAX_VALUES:
+            start = node.start_mark
+            return Document(errors=[TreeError(file, start.line + 1, start.column + 1, "",
+                                              f"invalid YAML: its aliases expand to more than {MAX_VALUES:,} values")])
         converter = _Converter(loader, file)
         value = converter.convert(node)
         return Document(value, converter.mark(node), converter.errors)

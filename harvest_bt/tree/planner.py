@@ -22,6 +22,8 @@ from .sources import REF, RESERVED, TreeDef
 from .spec import NodeMeta, ParamInfo
 from .values import check_value, describe
 
+#: the deepest a tree may nest, in nodes from its root, Subtrees expanded (the harvest tree: 14)
+MAX_TREE_DEPTH = 64
 
 
 @dataclass
@@ -75,6 +77,7 @@ class Planner:
         self.trees = trees
         self.registry = registry
         self.errors = errors
+        self._too_deep: set[str] = set()
 
     def plan(self, tree: TreeDef, overrides: dict[str, Any]) -> Plan | None:
         """The plan of ``tree`` with top-level ``overrides`` (None if it has faults)."""
@@ -138,6 +141,12 @@ class Planner:
 
     def _node(self, header: _Header, path: str, parent_path: str, scope: _Scope) -> Plan | None:
         before = len(self.errors)
+        if path.count("/") > MAX_TREE_DEPTH:
+            if header.mark.file not in self._too_deep:  # once per file: a chain reached from each of its trees
+                self._too_deep.add(header.mark.file)
+                self._error(header.mark, "…/" + "/".join(parent_path.split("/")[-3:]),
+                            f"the tree nests deeper than {MAX_TREE_DEPTH} nodes (Subtrees expanded)")
+            return None
         settings = header.settings
         if "name" in settings and not (isinstance(settings["name"], str) and settings["name"]
                                        and "/" not in settings["name"]):

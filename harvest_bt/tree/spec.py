@@ -21,12 +21,14 @@ class ParamInfo(PortInformation):
     """A static node parameter, set in YAML and validated at load time.
 
     ``minimum``/``maximum`` bound numeric values (inclusive); ``choices`` restricts a value to a set.
-    ``required=True`` with no default means the YAML must set it.
+    ``required=True`` with no default means the YAML must set it. ``finite``: a float (alone or in a
+    list) must be a number, not NaN or ±inf (YAML's ``.nan``, ``.inf``), unless a parameter says otherwise.
     """
 
     minimum: float | None = None
     maximum: float | None = None
     choices: tuple[Any, ...] | None = None
+    finite: bool = True
 
 
 @dataclass

@@ -6,6 +6,7 @@ before any node is built; the messages quote the offending value the way the loa
 
 from __future__ import annotations
 
+import math
 import types
 import typing
 from typing import Any
@@ -109,11 +110,24 @@ def _coerce(value: Any, data_type: Any, strict: bool = False) -> tuple[bool, Any
     return isinstance(value, origin), value
 
 
+def _all_finite(value: Any) -> bool:
+    """False when ``value`` is, or a list or mapping holds, a NaN or infinite float."""
+    if isinstance(value, float):
+        return math.isfinite(value)
+    if isinstance(value, (list, tuple)):
+        return all(_all_finite(v) for v in value)
+    if isinstance(value, dict):
+        return all(_all_finite(v) for v in value.values())
+    return True
+
+
 def check_value(info: ParamInfo, value: Any) -> tuple[str | None, Any]:
     """A problem with ``value`` for ``info`` (the text after "parameter 'x' "), and the converted value."""
     ok, value = _coerce(value, info.data_type)
     if not ok:
         return f"expects {_type_label(info.data_type)}, got {describe(value)}", value
+    if info.finite and not _all_finite(value):
+        return f"= {value!r} is not a finite number", value
     if info.choices is not None and value not in info.choices:
         hint = did_you_mean(value, [c for c in info.choices if isinstance(c, str)]) if isinstance(value, str) else ""
         return f"= {value!r} is not one of {', '.join(repr(c) for c in info.choices)}{hint}", value
