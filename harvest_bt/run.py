@@ -4,7 +4,9 @@ Writes into the output directory: ``ticks.jsonl`` (per tick: every node's status
 and their writers), ``tree.svg``, ``attempts.json``, ``summary.json``, a self-contained
 ``replay.html``, ``trace.npz`` (per control step, see :mod:`harvest_bt.trace`) and
 ``overlays/query_NNNN.png`` (what perception and tracking saw at each policy query). The files are
-written even when the run ends in a fault, so nothing is lost.
+written even when the run ends in a fault or is interrupted (Ctrl-C, SIGTERM, SIGHUP: the tree is
+halted and the drivers stopped first, and a second signal waits until the dumps are written), so
+nothing is lost.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import py_trees
 from harvest_bt import blackboard as bbk
 from harvest_bt.metrics import summarise
 from harvest_bt.interfaces import Drivers
+from harvest_bt.interrupts import Interrupted, interrupts_deferred, signal_name
 from harvest_bt.runtime import NodeExecutionError, RunResult, TreeRunner
 from harvest_bt.trace import TraceRecorder
 from harvest_bt.tree.loader import TreeLibrary
@@ -51,6 +54,15 @@ class RunReport:
         return self.result.error
 
 
+class RunInterrupted(Interrupted):
+    """The run was stopped by a signal (the tree halted, the drivers stopped, the dumps written);
+    ``report`` is what it did. A KeyboardInterrupt, so a caller that does not catch it stops as on Ctrl-C."""
+
+    def __init__(self, report: RunReport) -> None:
+        super().__init__(report.result.interrupted)
+        self.report = report
+
+
 def fresh_blackboard() -> None:
     """Clear py_trees' process-wide blackboard so one run never sees another's keys."""
     py_trees.blackboard.Blackboard.clear()
@@ -62,6 +74,8 @@ def run_tree(library: TreeLibrary, name: str, drivers: Drivers, out_dir: Path | 
              on_attempt: Callable[[dict[str, Any]], None] | None = None,
              on_tick: Callable[[int, float], None] | None = None) -> RunReport:
     """Build ``name`` with ``overrides``, tick it on ``drivers`` to the end, and write the dumps.
+    A signal (Ctrl-C, SIGTERM, SIGHUP) stops the tree between two ticks; the dumps are written and
+    :class:`RunInterrupted` (a KeyboardInterrupt holding the report) is raised.
 
     ``on_attempt(record)`` is called as each attempt is recorded, ``on_tick(tick, clock_s)`` after
     every tick (progress display)."""
@@ -101,18 +115,27 @@ def run_tree(library: TreeLibrary, name: str, drivers: Drivers, out_dir: Path | 
             seen = len(done)
 
     t0_wall, t0_sim = time.perf_counter(), float(drivers.clock.now())
+    late: list[int] = []  # a signal that came while the dumps were being written
     try:
         result = TreeRunner(root, drivers, name, on_tick=after_tick).run(max_ticks=max_ticks)
     finally:
-        recorder.close()
-        if trace is not None:
-            drivers.motion.step_observers.remove(trace)
-            trace.save(out_dir / "trace.npz")
+        try:
+            with interrupts_deferred():
+                recorder.close()
+                if trace is not None:
+                    drivers.motion.step_observers.remove(trace)
+                    trace.save(out_dir / "trace.npz")
+        except Interrupted as exc:
+            late.append(exc.signum)
+    if late and result.interrupted is None:
+        result.interrupted = late[0]
     wall = time.perf_counter() - t0_wall
     done = attempts()
     end_reason = reader.get(bbk.END_REASON) if reader.exists(bbk.END_REASON) else None
     if result.error is not None:
         end_reason = f"fault: {result.error}"
+    elif result.interrupted is not None:
+        end_reason = f"interrupted by {signal_name(result.interrupted)}"
     elif result.stopped_by_limit:
         end_reason = f"tick limit of {max_ticks} reached"
     summary = summarise(done)
@@ -121,7 +144,14 @@ def run_tree(library: TreeLibrary, name: str, drivers: Drivers, out_dir: Path | 
     report = RunReport(tree=name, result=result, attempts=done, summary=summary, end_reason=end_reason,
                        sim_time_s=float(drivers.clock.now()) - t0_sim, wall_time_s=wall)
     if out_dir is not None:
-        report.files = _write_outputs(out_dir, root, recorder, report, drivers)
+        try:
+            with interrupts_deferred():
+                report.files = _write_outputs(out_dir, root, recorder, report, drivers)
+        except Interrupted as exc:  # the dumps are complete; the run still reports the signal
+            if result.interrupted is None:
+                result.interrupted = exc.signum
+    if result.interrupted is not None:
+        raise RunInterrupted(report)
     return report
 
 

@@ -9,7 +9,9 @@ exception raised inside a node's ``setup``/``initialise``/``update``/``terminate
 :class:`NodeExecutionError` naming the tree, the node path and the phase (as BehaviorTree.CPP's
 NodeExecutionError does): the node is found from the exception's traceback — the innermost frame
 that is one of those methods of a tree node. Before the run returns, every running node gets
-``terminate`` (``root.stop``) and every driver is told to stop, so the arm ends at rest.
+``terminate`` (``root.stop``) and every driver is told to stop, so the arm ends at rest; the same
+happens on Ctrl-C, SIGTERM or SIGHUP: the tick under way is finished (and recorded), the tree halted
+between two ticks, and the result names the signal; a second signal stops it inside the tick.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from dataclasses import dataclass
 import py_trees
 
 from harvest_bt.interfaces import Drivers
+from harvest_bt.interrupts import interrupts_deferred, signal_number, stop_requests
 
 log = logging.getLogger("harvest_bt")
 
@@ -77,6 +80,7 @@ class RunResult:
     ticks: int
     error: NodeExecutionError | None = None
     stopped_by_limit: bool = False
+    interrupted: int | None = None  # the signal that stopped the run (Ctrl-C: SIGINT)
 
 
 class TreeRunner:
@@ -105,10 +109,19 @@ class TreeRunner:
         except NodeExecutionError as err:
             self.drivers.stop_all()
             return RunResult(py_trees.common.Status.INVALID, 0, error=err)
+        with stop_requests() as signals:
+            return self._loop(max_ticks, signals)
+
+    def _loop(self, max_ticks: int, signals: list[int]) -> RunResult:
+        """The tick loop; a signal in ``signals`` stops it between two ticks."""
         ticks = 0
         status = py_trees.common.Status.INVALID
         try:
             while ticks < max_ticks:
+                if signals:
+                    with interrupts_deferred():
+                        self.halt()
+                    return RunResult(status, ticks, interrupted=signals[0])
                 self.root.tick_once()
                 ticks += 1
                 status = self.root.status
@@ -123,6 +136,10 @@ class TreeRunner:
             log.error("%s", err)
             self.halt()
             return RunResult(py_trees.common.Status.FAILURE, ticks, error=err)
+        except KeyboardInterrupt as exc:  # raised inside a tick (a second signal, an on_tick hook)
+            with interrupts_deferred():
+                self.halt()
+            return RunResult(status, ticks, interrupted=signal_number(exc))
 
     def halt(self) -> None:
         """Terminate every running node, then stop every driver (the safe state)."""

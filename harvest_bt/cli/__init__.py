@@ -15,6 +15,8 @@ from typing import Any
 
 import yaml
 
+from harvest_bt.interrupts import exit_status, signal_name, signal_number, sigterm_as_interrupt
+
 from .common import EXIT_FAULT, EXIT_USAGE, UsageError
 from .detector import add_detector_commands
 
@@ -117,6 +119,7 @@ def _emit(data: bytes, out: str | None, binary: bool) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from harvest_bt.drivers.profiles import ProfileError, load_profile
     from harvest_bt.metrics import format_summary
+    from harvest_bt.run import RunInterrupted
     from harvest_bt.session import Session
     from tqdm import tqdm
 
@@ -152,6 +155,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         report = session.run(drivers, out_dir=out_dir, max_ticks=args.max_ticks, on_attempt=on_attempt,
                              on_tick=on_tick)
+    except RunInterrupted as stopped:  # the dumps are written: report as for any other end
+        report = stopped.report
     finally:
         progress.close()
         drivers.close()
@@ -165,6 +170,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     if report.error is not None:
         print(f"harvest-bt: fault: {report.error}; tree halted, drivers stopped", file=sys.stderr)
         return EXIT_FAULT
+    if report.result.interrupted is not None:
+        print(f"harvest-bt: interrupted by {signal_name(report.result.interrupted)}: tree halted, drivers "
+              f"stopped, the dumps written to {out_dir}", file=sys.stderr)
+        return 128 + report.result.interrupted
     return 0
 
 
@@ -327,7 +336,8 @@ def main(argv: list[str] | None = None) -> int:
     from harvest_bt.viz.dot import GraphvizMissing
 
     try:
-        return args.func(args)
+        with sigterm_as_interrupt():  # SIGTERM and SIGHUP end every command as Ctrl-C does
+            return args.func(args)
     except TreeLoadError as err:
         for e in err.errors:
             print(e, file=sys.stderr)
@@ -341,6 +351,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     except BrokenPipeError:
         return 0
+    except KeyboardInterrupt as exc:  # before a command's own handling (e.g. while drivers start)
+        print(f"harvest-bt: interrupted by {signal_name(signal_number(exc))}", file=sys.stderr)
+        return exit_status(exc)
 
 
 def build_parser() -> argparse.ArgumentParser:

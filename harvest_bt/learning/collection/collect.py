@@ -69,12 +69,13 @@ from typing import Any
 import numpy as np
 
 from harvest_bt.drivers.detectors import detector_type, make_learned_detector
+from harvest_bt.interrupts import interrupts_deferred, sigterm_as_interrupt
 from harvest_bt.drivers.sim.generator import MIXED_CANOPY, mixed_canopy_params
 from harvest_bt.policy.features import DEFAULT_IMAGE_SHAPE
 from harvest_bt.session import Session
 
 from .dataset import LOG_FILE, open_collection, write_checkpoint
-from .interrupts import interrupts_deferred, quiet_video_encoder, sigterm_as_interrupt
+from .encoder import quiet_video_encoder
 from .recorder import DemoRecorder
 from .schema import FPS, REPO_ID, TASK, USE_VIDEOS
 

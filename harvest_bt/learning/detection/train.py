@@ -31,8 +31,8 @@ from typing import Any
 
 from harvest_bt.detection.checkpoints import DetectorCheckpointError, load_detector, save_detector
 from harvest_bt.detection.model import DetectorConfig, build_model
+from harvest_bt.interrupts import interrupts_deferred, sigterm_as_interrupt
 
-from ..collection.interrupts import interrupts_deferred, sigterm_as_interrupt
 from .coco import CocoSet, load_coco
 from .data import BatchOrder, batches
 
