@@ -23,6 +23,7 @@ import py_trees
 
 from harvest_bt import blackboard as bbk
 from harvest_bt.metrics import summarise
+from harvest_bt.outputs import OutputDir, OutputError, npz_bytes, write_atomic, write_failure
 from harvest_bt.interfaces import Drivers
 from harvest_bt.interrupts import Interrupted, interrupts_deferred, signal_name
 from harvest_bt.runtime import NodeExecutionError, RunResult, TreeRunner
@@ -48,6 +49,7 @@ class RunReport:
     sim_time_s: float
     wall_time_s: float
     files: dict[str, Path] = field(default_factory=dict)
+    write_errors: list[str] = field(default_factory=list)  # dumps that could not be written, one line each
 
     @property
     def error(self) -> NodeExecutionError | None:
@@ -74,15 +76,31 @@ def run_tree(library: TreeLibrary, name: str, drivers: Drivers, out_dir: Path | 
              on_attempt: Callable[[dict[str, Any]], None] | None = None,
              on_tick: Callable[[int, float], None] | None = None) -> RunReport:
     """Build ``name`` with ``overrides``, tick it on ``drivers`` to the end, and write the dumps.
-    A signal (Ctrl-C, SIGTERM, SIGHUP) stops the tree between two ticks; the dumps are written and
-    :class:`RunInterrupted` (a KeyboardInterrupt holding the report) is raised.
 
-    ``on_attempt(record)`` is called as each attempt is recorded, ``on_tick(tick, clock_s)`` after
-    every tick (progress display)."""
+    ``out_dir`` is claimed for the run (:class:`~harvest_bt.outputs.OutputDir`: a second writer is
+    refused with :class:`~harvest_bt.outputs.OutputError`, the previous run's files are removed). A
+    file that cannot be written does not stop the run: the others are written and the failures are
+    in ``report.write_errors``. A signal (Ctrl-C, SIGTERM, SIGHUP) stops the tree between two ticks;
+    the dumps are written and :class:`RunInterrupted` (a KeyboardInterrupt holding the report) is
+    raised. ``on_attempt(record)`` is called as each attempt is recorded, ``on_tick(tick, clock_s)``
+    after every tick (progress display)."""
     fresh_blackboard()
     root = library.build(name, overrides=overrides)
-    if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
+    if out_dir is None:
+        report = _run(root, name, drivers, None, max_ticks, on_attempt, on_tick)
+    else:
+        with OutputDir(out_dir) as claim:
+            report = _run(root, name, drivers, claim, max_ticks, on_attempt, on_tick)
+    if report.result.interrupted is not None:
+        raise RunInterrupted(report)
+    return report
+
+
+def _run(root: py_trees.behaviour.Behaviour, name: str, drivers: Drivers, claim: OutputDir | None, max_ticks: int,
+         on_attempt: Callable[[dict[str, Any]], None] | None,
+         on_tick: Callable[[int, float], None] | None) -> RunReport:
+    """:func:`run_tree` on a built tree and a claimed (or no) output directory."""
+    out_dir = claim.path if claim is not None else None
     recorder = TickRecorder(root, out_dir / "ticks.jsonl" if out_dir else None)
     reader = py_trees.blackboard.Client(name="harvest-bt-run")
     for key in (bbk.ATTEMPTS, bbk.END_REASON):
@@ -124,11 +142,8 @@ def run_tree(library: TreeLibrary, name: str, drivers: Drivers, out_dir: Path | 
                 recorder.close()
                 if trace is not None:
                     drivers.motion.step_observers.remove(trace)
-                    trace.save(out_dir / "trace.npz")
         except Interrupted as exc:
             late.append(exc.signum)
-    if late and result.interrupted is None:
-        result.interrupted = late[0]
     wall = time.perf_counter() - t0_wall
     done = attempts()
     end_reason = reader.get(bbk.END_REASON) if reader.exists(bbk.END_REASON) else None
@@ -143,15 +158,16 @@ def run_tree(library: TreeLibrary, name: str, drivers: Drivers, out_dir: Path | 
         summary["fruits_left"] = sorted(drivers.referee.fruits_left())
     report = RunReport(tree=name, result=result, attempts=done, summary=summary, end_reason=end_reason,
                        sim_time_s=float(drivers.clock.now()) - t0_sim, wall_time_s=wall)
+    report.write_errors = [e for e in (recorder.write_error, overlays.write_error if overlays else None) if e]
     if out_dir is not None:
         try:
             with interrupts_deferred():
-                report.files = _write_outputs(out_dir, root, recorder, report, drivers)
+                claim.release_reserve()  # the summary files fit even when the streams filled the disk
+                report.files = _write_outputs(out_dir, root, recorder, report, drivers, trace)
         except Interrupted as exc:  # the dumps are complete; the run still reports the signal
-            if result.interrupted is None:
-                result.interrupted = exc.signum
-    if result.interrupted is not None:
-        raise RunInterrupted(report)
+            late.append(exc.signum)
+    if late and result.interrupted is None:
+        result.interrupted = late[0]
     return report
 
 
@@ -167,41 +183,55 @@ class _OverlayWriter:
                     bbk.CONFIDENCE, bbk.N_LOST, bbk.SOURCE_ID):
             self.bb.register_key(key=key, access=py_trees.common.Access.READ)
         self.counts: dict[str, int] = {}
+        self.write_error: str | None = None
 
     def read(self, key: str, default: Any = None) -> Any:
         return self.bb.get(key) if self.bb.exists(key) else default
 
     def write(self, tick: int, kind: str) -> None:
         frame = self.read(bbk.FRAME)
-        if frame is None:
+        if frame is None or self.write_error is not None:
             return
-        self.directory.mkdir(parents=True, exist_ok=True)
         n = self.counts[kind] = self.counts.get(kind, 0) + 1
+        path = self.directory / f"{kind}_{n:04d}.png"
         image = draw_overlay(frame, self.read(bbk.DETECTIONS, []), self.read(bbk.CANDIDATES, []),
                              bbk.read_target(self), caption=f"{kind} {n}, tick {tick}, t={frame.stamp:.2f} s")
-        save_png(self.directory / f"{kind}_{n:04d}.png", image)
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            save_png(path, image)
+        except OSError as exc:  # the run goes on without overlays; the failure is reported
+            path.unlink(missing_ok=True)
+            self.write_error = f"{write_failure(exc, path)} (at tick {tick}; no overlays after it)"
 
 
 def _write_outputs(out_dir: Path, root: py_trees.behaviour.Behaviour, recorder: TickRecorder,
-                   report: RunReport, drivers: Drivers) -> dict[str, Path]:
-    files = {"ticks": out_dir / "ticks.jsonl", "attempts": out_dir / "attempts.json",
-             "summary": out_dir / "summary.json", "replay": out_dir / "replay.html"}
-    if (out_dir / "trace.npz").exists():
-        files["trace"] = out_dir / "trace.npz"
-    if (out_dir / "overlays").is_dir():
-        files["overlays"] = out_dir / "overlays"
-    files["attempts"].write_text(json.dumps(report.attempts, indent=1))
+                   report: RunReport, drivers: Drivers, trace: TraceRecorder | None) -> dict[str, Path]:
+    """The end-of-run dumps, the small ones first, each whole or absent; a file that cannot be
+    written is added to ``report.write_errors`` and the others are still written."""
+    files = {"ticks": out_dir / "ticks.jsonl"} if recorder.write_error is None else {}
     summary = dict(report.summary, tree=report.tree, status=report.result.status.name, ticks=report.result.ticks,
                    end_reason=report.end_reason, sim_time_s=round(report.sim_time_s, 3),
                    wall_time_s=round(report.wall_time_s, 3), drivers=drivers.describe())
-    files["summary"].write_text(json.dumps(summary, indent=1))
+
+    def attempt(key: str, path: Path, write: Callable[[Path], None]) -> None:
+        try:
+            write(path)
+            files[key] = path
+        except OutputError as err:
+            report.write_errors.append(str(err))
+
+    attempt("attempts", out_dir / "attempts.json", lambda p: write_atomic(p, json.dumps(report.attempts, indent=1)))
+    attempt("summary", out_dir / "summary.json", lambda p: write_atomic(p, json.dumps(summary, indent=1)))
+    if trace is not None:
+        attempt("trace", out_dir / "trace.npz", lambda p: write_atomic(p, npz_bytes(trace.arrays())))
     svg = None
     try:
         svg = render(to_dot(root, title=report.tree), "svg").decode()
-        files["tree_svg"] = out_dir / "tree.svg"
-        files["tree_svg"].write_text(svg)
+        attempt("tree_svg", out_dir / "tree.svg", lambda p: write_atomic(p, svg))
     except GraphvizMissing as exc:
         log.warning("%s; tree.svg not written, replay.html shows the tree as a list", exc)
-    write_replay_html(files["replay"], tree_structure(root), recorder.records, title=f"harvest-bt: {report.tree}",
-                      svg=svg)
+    attempt("replay", out_dir / "replay.html", lambda p: write_replay_html(
+        p, tree_structure(root), recorder.records, title=f"harvest-bt: {report.tree}", svg=svg))
+    if (out_dir / "overlays").is_dir():
+        files["overlays"] = out_dir / "overlays"
     return files

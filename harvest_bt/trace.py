@@ -48,14 +48,15 @@ class TraceRecorder:
         target = self._get(bbk.SOURCE_ID, None)
         self.rows["target_id"].append(-1 if target is None else int(target))
 
-    def save(self, path: Path) -> None:
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The trace as the arrays of trace.npz (with the arm's limits, for :func:`check_limits`)."""
         arrays = {k: np.asarray(v) for k, v in self.rows.items()}
         kinematics = getattr(self.drivers.motion, "kinematics", None)
         if kinematics is not None:
             arrays.update(q_lower=np.asarray(kinematics.lower), q_upper=np.asarray(kinematics.upper),
                           qd_max=np.asarray(kinematics.velocity_limits),
                           joint_names=np.asarray(kinematics.joint_names))
-        np.savez_compressed(path, **arrays)
+        return arrays
 
 
 def check_limits(trace: dict[str, np.ndarray], position_tolerance: float = 1e-6,

@@ -131,12 +131,14 @@ def cmd_run(args: argparse.Namespace) -> int:
                              params=_parse_sets(args.set))
     from harvest_bt.detection.checkpoints import DetectorCheckpointError
     from harvest_bt.drivers.realsense import RealSenseError
+    from harvest_bt.outputs import OutputError, check_output_dir
 
-    try:
-        drivers = session.open_drivers(seed=args.seed)
-    except (ValueError, DetectorCheckpointError, RealSenseError) as err:
-        raise UsageError(str(err)) from err
     out_dir = Path(args.out or f"runs/{args.name}")
+    try:
+        check_output_dir(out_dir)  # a bad or busy --out is refused before the drivers start
+        drivers = session.open_drivers(seed=args.seed)
+    except (ValueError, DetectorCheckpointError, RealSenseError, OutputError) as err:
+        raise UsageError(str(err)) from err
     print(f"tree '{args.name}' on profile '{profile.name}'; policy: {_describe(drivers.policy)}; "
           f"detector: {_describe(drivers.detector)}; output: {out_dir}")
 
@@ -157,6 +159,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                              on_tick=on_tick)
     except RunInterrupted as stopped:  # the dumps are written: report as for any other end
         report = stopped.report
+    except OutputError as err:  # another run claimed --out after the check above
+        raise UsageError(str(err)) from err
     finally:
         progress.close()
         drivers.close()
@@ -167,6 +171,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     print(f"{report.result.ticks} ticks, {report.sim_time_s:.1f} s run clock in {report.wall_time_s:.1f} s wall "
           f"(real-time factor {rtf:.1f}x)")
     print("wrote " + ", ".join(str(p) for p in report.files.values()))
+    if report.write_errors:
+        more = f" (and {len(report.write_errors) - 1} more)" if len(report.write_errors) > 1 else ""
+        print(f"harvest-bt: {report.write_errors[0]}{more}; the files listed above are complete", file=sys.stderr)
     if report.error is not None:
         print(f"harvest-bt: fault: {report.error}; tree halted, drivers stopped", file=sys.stderr)
         return EXIT_FAULT
@@ -174,7 +181,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"harvest-bt: interrupted by {signal_name(report.result.interrupted)}: tree halted, drivers "
               f"stopped, the dumps written to {out_dir}", file=sys.stderr)
         return 128 + report.result.interrupted
-    return 0
+    return EXIT_FAULT if report.write_errors else 0
 
 
 def _describe(driver: Any) -> str:

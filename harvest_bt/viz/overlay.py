@@ -65,5 +65,9 @@ def draw_overlay(frame: RGBDFrame, detections: list[Detection], candidates: list
 
 
 def save_png(path, image: np.ndarray) -> None:
-    """Write an RGB image as PNG."""
-    cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    """Write an RGB image as PNG (OSError when it cannot be written: OpenCV only returns False)."""
+    ok, encoded = cv2.imencode(".png", cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise OSError(f"cannot encode {path} as PNG")
+    with open(path, "wb") as handle:
+        handle.write(encoded.tobytes())

@@ -12,10 +12,12 @@ records refer to, with the same ``n<k>`` ids as :func:`harvest_bt.viz.dot.to_dot
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import enum
 import json
 import math
+import os
 import typing
 from pathlib import Path
 from types import TracebackType
@@ -24,6 +26,8 @@ from typing import Any, TextIO
 import numpy as np
 from py_trees.behaviour import Behaviour
 from py_trees.blackboard import ActivityStream, ActivityType, Blackboard
+
+from harvest_bt.outputs import write_failure
 
 from .paths import node_kind, node_params, node_subtree, node_type, walk
 
@@ -164,9 +168,15 @@ class TickRecorder:
         self._owns_stream = Blackboard.activity_stream is None
         self._stream().clear()
         self._file: TextIO | None = None
-        if path is not None:
-            Path(path).parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(path, "w", encoding="utf-8")  # noqa: SIM115 - closed in close()
+        self.path = Path(path) if path is not None else None
+        self.write_error: str | None = None  # the first failed write; the file is not written after it
+        self._complete = 0  # bytes of the file that hold whole records
+        if self.path is not None:
+            try:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                self._file = open(self.path, "w", encoding="utf-8")  # noqa: SIM115 - closed in close()
+            except OSError as exc:
+                self.write_error = write_failure(exc, self.path)
 
     @staticmethod
     def _stream() -> ActivityStream:
@@ -201,15 +211,26 @@ class TickRecorder:
                  "activity": activity, "feedback": feedback}
         self.records.append(entry)
         if self._file is not None:
-            self._file.write(json.dumps(entry, ensure_ascii=False) + "\n")
-            self._file.flush()
+            try:
+                self._file.write(json.dumps(entry, ensure_ascii=False) + "\n")
+                self._file.flush()
+                self._complete = self._file.tell()
+            except OSError as exc:  # the run goes on (the records stay in memory); the failure is reported
+                self.write_error = f"{write_failure(exc, self.path)} (at tick {tick})"
+                self._close_file()
+                with contextlib.suppress(OSError):  # keep whole lines only: the ticks before this one
+                    os.truncate(self.path, self._complete)
         return entry
+
+    def _close_file(self) -> None:
+        file, self._file = self._file, None
+        with contextlib.suppress(OSError):  # the flush of a full disk fails again: already reported
+            file.close()
 
     def close(self) -> None:
         """Close the file; turn the activity stream off again if this recorder turned it on."""
         if self._file is not None:
-            self._file.close()
-            self._file = None
+            self._close_file()
         if self._owns_stream:
             Blackboard.disable_activity_stream()
             self._owns_stream = False

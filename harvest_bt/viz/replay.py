@@ -17,6 +17,8 @@ import re
 from pathlib import Path
 from typing import Any
 
+from harvest_bt.outputs import write_atomic
+
 _CSS = """
 :root { --ok:#9be39b; --fail:#f4a3a3; --run:#9cc3f5; --inv:#e0e0e0; --line:#d0d0d0; }
 * { box-sizing: border-box; }
@@ -328,4 +330,4 @@ def write_replay_html(path: str | Path, structure: dict[str, Any], records: list
     }
     page = re.sub(r"@([A-Z_]+)@", lambda m: parts[m.group(1)], _PAGE)  # one pass: inserted text stays as is
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    Path(path).write_text(page, encoding="utf-8")
+    write_atomic(Path(path), page)
