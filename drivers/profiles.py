@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import importlib
+import inspect
 from dataclasses import dataclass, field, replace
 from importlib.resources import files
 from pathlib import Path
@@ -51,6 +52,11 @@ class Profile:
             func = getattr(importlib.import_module(module_name), func_name)
         except (ImportError, AttributeError) as exc:
             raise ProfileError(f"{self.path}: backend '{self.backend}' cannot be loaded: {exc}") from exc
+        try:
+            inspect.signature(func).bind(self.config, seed, control_rate=control_rate, policy=policy)
+        except (TypeError, ValueError) as exc:
+            raise ProfileError(f"{self.path}: backend '{self.backend}' must be callable as "
+                               f"(config, seed, *, control_rate, policy): {exc}") from exc
         return func(self.config, seed, control_rate=control_rate, policy=policy)
 
     def with_config(self, edits: dict[str, Any], merge: bool = False) -> Profile:

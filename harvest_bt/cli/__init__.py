@@ -34,7 +34,11 @@ def _parse_sets(items: list[str]) -> dict[str, Any]:
         name, sep, value = item.partition("=")
         if not sep or not name:
             raise UsageError(f"--set expects name=value, got '{item}'")
-        out[name] = yaml.safe_load(value)
+        try:
+            out[name] = yaml.safe_load(value)
+        except yaml.YAMLError as err:
+            problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+            raise UsageError(f"--set {item!r}: the value is not valid YAML ({problem})") from err
     return out
 
 
@@ -105,7 +109,18 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 def _emit(data: bytes, out: str | None, binary: bool) -> int:
     if out:
-        Path(out).write_bytes(data)
+        from harvest_bt.outputs import OutputError, write_atomic
+
+        target = Path(out)
+        blocking = next((a for a in target.parents if a.exists() and not a.is_dir()), None)
+        if blocking is not None:
+            raise UsageError(f"--out {out}: {blocking} is a file, not a folder")
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)  # as run's --out: a new folder is made
+            write_atomic(target, data)
+        except (OSError, OutputError) as err:
+            reason = err.strerror if isinstance(err, OSError) and err.strerror else err
+            raise UsageError(f"--out {out}: {reason}") from err
         print(f"wrote {out}", file=sys.stderr)
     elif binary:
         raise UsageError("binary formats need --out FILE")
@@ -123,6 +138,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     from harvest_bt.session import Session
     from tqdm import tqdm
 
+    if args.seed is not None and args.seed < 0:
+        raise UsageError(f"--seed must be ≥ 0, got {args.seed}")
+    if args.max_ticks < 1:
+        raise UsageError(f"--max-ticks must be ≥ 1, got {args.max_ticks}")
     try:
         profile = load_profile(args.profile)
     except ProfileError as err:
@@ -137,7 +156,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         check_output_dir(out_dir)  # a bad or busy --out is refused before the drivers start
         drivers = session.open_drivers(seed=args.seed)
-    except (ValueError, DetectorCheckpointError, RealSenseError, OutputError) as err:
+    except (ValueError, FileNotFoundError, DetectorCheckpointError, RealSenseError, OutputError) as err:
         raise UsageError(str(err)) from err
     print(f"tree '{args.name}' on profile '{profile.name}'; policy: {_describe(drivers.policy)}; "
           f"detector: {_describe(drivers.detector)}; output: {out_dir}")
@@ -214,7 +233,7 @@ def _run_config(args: argparse.Namespace, profile: Any) -> dict[str, Any]:
     elif args.layout is not None:
         raise UsageError(f"profile '{profile.name}' has no layouts (--layout is for the sim profile)")
     if args.policy is not None:
-        if "policy" not in profile.config:
+        if "type" not in (profile.config.get("policy") or {}):  # the mock's servo policy is not replaceable
             raise UsageError(f"profile '{profile.name}' takes no --policy")
         edits["policy"] = ({"type": "demonstrator"} if args.policy == "demonstrator"
                            else {"type": "act", "checkpoint": args.policy})

@@ -48,6 +48,12 @@ PREPROCESSOR_FILE = "policy_preprocessor.json"
 POSTPROCESSOR_FILE = "policy_postprocessor.json"
 
 
+def _first_line(exc: BaseException) -> str:
+    """``Type: first line of the message`` (library errors can run to many lines)."""
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
+
+
 class LeRobotPolicy:
     """A LeRobot ACT or Diffusion Policy checkpoint as a harvest-bt ``Policy``: (RGB, x_t, e_t) → H×7
     chunk (H = ``chunk_size``: ACT its chunk, diffusion its n_action_steps; "diffusion" ignores e_t).
@@ -97,20 +103,31 @@ class LeRobotPolicy:
             if not (pretrained / name).is_file():
                 raise FileNotFoundError(f"{pretrained} has no {name}: a policy checkpoint must carry the "
                                         "processors it was trained with (normalisation statistics)")
-        config = PreTrainedConfig.from_pretrained(pretrained)
+        try:
+            config = PreTrainedConfig.from_pretrained(pretrained)
+        except Exception as exc:  # a truncated or hand-edited config.json: draccus/json raise many kinds
+            raise ValueError(f"{pretrained / 'config.json'}: not a LeRobot policy config "
+                             f"({_first_line(exc)})") from exc
         if config.type not in SUPPORTED_TYPES:
             raise ValueError(f"{pretrained} holds a {config.type!r} policy; this driver runs "
                              f"{', '.join(repr(t) for t in SUPPORTED_TYPES)} checkpoints")
         if IMAGE_KEY not in (config.input_features or {}):
             raise ValueError(f"{pretrained}: the policy has no {IMAGE_KEY} input")
         config.device = device
-        with contextlib.redirect_stdout(io.StringIO()):  # LeRobot prints "Loading weights from local directory"
-            policy = get_policy_class(config.type).from_pretrained(pretrained, config=config)
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):  # LeRobot prints "Loading weights from local directory"
+                policy = get_policy_class(config.type).from_pretrained(pretrained, config=config)
+        except Exception as exc:  # truncated or foreign weights (SafetensorError, shape mismatches)
+            raise ValueError(f"{pretrained / 'model.safetensors'}: the weights do not load "
+                             f"({_first_line(exc)})") from exc
         policy.to(device)
         policy.eval()
-        preprocessor, postprocessor = make_pre_post_processors(
-            config, pretrained_path=str(pretrained),
-            preprocessor_overrides={"device_processor": {"device": device}})
+        try:
+            preprocessor, postprocessor = make_pre_post_processors(
+                config, pretrained_path=str(pretrained),
+                preprocessor_overrides={"device_processor": {"device": device}})
+        except Exception as exc:
+            raise ValueError(f"{pretrained}: the processor files do not load ({_first_line(exc)})") from exc
         return cls(policy, preprocessor, postprocessor, pretrained, device=device, seed=seed,
                    action_frame=read_action_frame(pretrained))
 

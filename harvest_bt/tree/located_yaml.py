@@ -112,8 +112,9 @@ def _expanded_size(root: yaml.Node) -> int:
 
 def parse(text: str, file: str) -> Document:
     """Parse one YAML document; ``file`` is the name used in marks and errors."""
-    loader = _DepthLimitedLoader(text)
+    loader = None
     try:
+        loader = _DepthLimitedLoader(text)  # checks the characters already
         node = loader.get_single_node()
         if node is None:
             return Document(errors=[TreeError(file, 1, 1, "", "file is empty")])
@@ -126,8 +127,13 @@ def parse(text: str, file: str) -> Document:
         return Document(value, converter.mark(node), converter.errors)
     except yaml.MarkedYAMLError as exc:
         return Document(errors=[_yaml_error(exc, file)])
+    except yaml.reader.ReaderError as exc:  # a character YAML does not allow (NUL: UTF-16 without its BOM?)
+        hint = "; is it UTF-16 without a byte-order mark?" if exc.character == 0 else ""
+        return Document(errors=[TreeError(file, 0, 0, "", f"cannot read file: character #x{exc.character:04x} at "
+                                                          f"position {exc.position} is not allowed in YAML{hint}")])
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def read(path: Path, file: str) -> Document:

@@ -121,12 +121,18 @@ class TreeSources:
                 continue
             inc_file = str(Path(file).parent / item)
             inc_path = Path(inc_file).resolve()
-            if not inc_path.is_file():
+            if not inc_path.exists():
                 self.errors.append(mark.error("", f"cannot include {item!r}: no such file"))
+            elif not inc_path.is_file():
+                kind = "a directory" if inc_path.is_dir() else "not a regular file"
+                self.errors.append(mark.error("", f"cannot include {item!r}: it is {kind}"))
             elif inc_path in chain:
                 names = [p.name for p in chain[chain.index(inc_path):]] + [inc_path.name]
                 self.errors.append(mark.error("", "include cycle: " + " -> ".join(names)))
-            elif "trees" in (self.document(inc_path, inc_file) or {}):
+            elif (included := self.document(inc_path, inc_file)) is None:
+                self.errors.append(mark.error(
+                    "", f"cannot include {item!r}: it is not a YAML params file (see its own error)"))
+            elif "trees" in included:
                 self.errors.append(mark.error(
                     "", f"cannot include {item!r}: it defines trees (only params files can be included)"))
             else:
