@@ -76,6 +76,9 @@ class RecordAttempt(HarvestBehaviour):
     DRIVERS = ("clock",)
 
     def update(self) -> Status:
+        if self.read(bbk.T_START) is None:  # a tree that records before any leaf started an attempt
+            self.feedback_message = "no attempt started: nothing to record (does the tree schedule a target first?)"
+            return Status.FAILURE
         succeeded = self.params["outcome"] == "success"
         reason = None if succeeded else (self.read(bbk.FAILURE_REASON) or self.params["default_reason"])
         record = {

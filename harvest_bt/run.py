@@ -26,7 +26,7 @@ from harvest_bt.metrics import summarise
 from harvest_bt.outputs import OutputDir, OutputError, npz_bytes, write_atomic, write_failure
 from harvest_bt.interfaces import Drivers
 from harvest_bt.interrupts import Interrupted, interrupts_deferred, signal_name
-from harvest_bt.runtime import NodeExecutionError, RunResult, TreeRunner
+from harvest_bt.runtime import NodeExecutionError, RunResult, TreeRunner, node_path
 from harvest_bt.trace import TraceRecorder
 from harvest_bt.tree.loader import TreeLibrary
 from harvest_bt.viz.dot import GraphvizMissing, render, to_dot
@@ -153,6 +153,8 @@ def _run(root: py_trees.behaviour.Behaviour, name: str, drivers: Drivers, claim:
         end_reason = f"interrupted by {signal_name(result.interrupted)}"
     elif result.stopped_by_limit:
         end_reason = f"tick limit of {max_ticks} reached"
+    elif end_reason is None and result.status == py_trees.common.Status.FAILURE:
+        end_reason = _failure_reason(root)
     summary = summarise(done)
     if drivers.referee is not None:
         summary["fruits_left"] = sorted(drivers.referee.fruits_left())
@@ -169,6 +171,14 @@ def _run(root: py_trees.behaviour.Behaviour, name: str, drivers: Drivers, claim:
     if late and result.interrupted is None:
         result.interrupted = late[0]
     return report
+
+
+def _failure_reason(root: py_trees.behaviour.Behaviour) -> str:
+    """Why a tree ended in FAILURE without an end reason: its deepest failed node and what it said."""
+    failed = [n for n in root.iterate() if n.status == py_trees.common.Status.FAILURE]
+    deepest = max(failed, key=lambda n: len(node_path(n).split("/")), default=root)
+    said = f": {deepest.feedback_message}" if deepest.feedback_message else ""
+    return f"the tree failed at {node_path(deepest)}{said}"
 
 
 class _OverlayWriter:

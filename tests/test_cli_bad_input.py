@@ -28,6 +28,7 @@ def broken(tmp_path_factory):
     (root / "picture.png").write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64))
     for name, target in (("inc-devnull", "/dev/null"), ("inc-dir", "incdir"), ("inc-png", "picture.png")):
         (root / f"{name}.yaml").write_text(f"include: [{target}]\ntrees:\n  {name}:\n    root: Detect\n")
+    (root / "no-trees").mkdir()
     (root / "backend.yaml").write_text("description: x\nbackend: json:dumps\nconfig: {}\n")
     (root / "typo.yaml").write_text("description: x\nbackend: harvest_bt.drivers.sim.profile:build\n"
                                     "config:\n  detector: {type: ground_truth, pixel_nosie: 1}\n")
@@ -48,6 +49,7 @@ CASES = [
     (["run", "harvest", "--profile", "{root}/backend.yaml"], "backend 'json:dumps' must be callable as"),
     (["run", "harvest", "--profile", "{root}/typo.yaml"], "ground_truth detector: unknown option(s) ['pixel_nosie']"),
     (["export", "harvest", "--format", "btcpp", "--out", "{root}/a-file/x.xml"], "{root}/a-file is a file, not a folder"),
+    (["validate", "{root}/no-trees"], "{root}/no-trees: no tree files (*.yaml, *.yml) in this directory"),
     (["validate", "{root}/utf16.yaml"], "is it UTF-16 without a byte-order mark?"),
     (["validate", "{root}/inc-devnull.yaml"], "inc-devnull.yaml:1:11: cannot include '/dev/null': it is not a regular file"),
     (["validate", "{root}/inc-dir.yaml"], "inc-dir.yaml:1:11: cannot include 'incdir': it is a directory"),
@@ -71,3 +73,17 @@ def test_bad_input_is_one_line_and_exit_2(broken, tmp_path, capsys, argv, says):
 def test_show_and_export_make_a_missing_output_folder(tmp_path):
     assert main(["export", "harvest", "--format", "btcpp", "--out", str(tmp_path / "new" / "harvest.xml")]) == 0
     assert (tmp_path / "new" / "harvest.xml").read_text().startswith("<")
+
+
+def test_a_tree_directory_loads_yml_files_too(tmp_path, capsys):
+    (tmp_path / "mine.yml").write_text("trees:\n  from_yml:\n    root: Detect\n")
+    assert main(["validate", str(tmp_path)]) == 0 and "from_yml" in capsys.readouterr().out
+
+
+def test_a_tree_that_fails_says_where_and_exits_1(tmp_path, capsys):
+    (tmp_path / "fails.yaml").write_text("trees:\n  fails:\n    root:\n      Sequence:\n        memory: true\n"
+                                         "        children: [Detect, RecordAttempt: {outcome: success}]\n")
+    assert main(["run", "fails", "--trees", str(tmp_path), "--profile", "mock", "--out", str(tmp_path / "o")]) == 1
+    captured = capsys.readouterr()
+    says = "the tree failed at fails/Sequence/RecordAttempt: no attempt started"
+    assert f"episode ended: {says}" in captured.out and captured.err.startswith(f"harvest-bt: {says}")

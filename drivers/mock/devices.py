@@ -278,6 +278,7 @@ class MockReferee:
         self.scene, self.gripper, self.motion, self.approach_distance = scene, gripper, motion, approach_distance
         self.target: int | None = None
         self.binned_before: set[int] = set()
+        self.min_distance = np.inf
 
     def begin_attempt(self, source_id: int | None, P_selected: np.ndarray | None = None) -> None:
         self.target = source_id

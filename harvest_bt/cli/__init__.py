@@ -200,7 +200,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"harvest-bt: interrupted by {signal_name(report.result.interrupted)}: tree halted, drivers "
               f"stopped, the dumps written to {out_dir}", file=sys.stderr)
         return 128 + report.result.interrupted
-    return EXIT_FAULT if report.write_errors else 0
+    failed = report.result.status.name == "FAILURE"  # the tree's own verdict: its root failed
+    if failed:
+        print(f"harvest-bt: {report.end_reason}", file=sys.stderr)
+    return EXIT_FAULT if report.write_errors or failed else 0
 
 
 def _describe(driver: Any) -> str:

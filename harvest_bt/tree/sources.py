@@ -178,13 +178,21 @@ def find_ref(value: Any, mark: Mark) -> tuple[str, Mark] | None:
     return None
 
 
+#: the files of a tree directory that are loaded
+TREE_FILE_PATTERNS = ("*.yaml", "*.yml")
+
+
 def expand_paths(paths: Sequence[Path | str], errors: list[TreeError]) -> list[tuple[Path, str]]:
-    """Files to load as (resolved path, name shown in messages): dirs give their sorted *.yaml."""
+    """Files to load as (resolved path, name shown in messages): dirs give their sorted *.yaml and
+    *.yml files (not their subfolders); a directory without any is an error, not a silent no-op."""
     out: list[tuple[Path, str]] = []
     seen: set[Path] = set()
     for given in map(Path, paths):
         if given.is_dir():
-            entries = sorted(p for p in given.glob("*.yaml") if p.is_file())
+            entries = sorted(p for pattern in TREE_FILE_PATTERNS for p in given.glob(pattern) if p.is_file())
+            if not entries:
+                errors.append(TreeError(str(given), 0, 0, "", f"no tree files ({', '.join(TREE_FILE_PATTERNS)}) "
+                                                              "in this directory"))
         elif given.is_file():
             entries = [given]
         else:

@@ -163,3 +163,16 @@ def test_retract_reaches_home_over_several_ticks():
         ticks += 1
     assert leaf.status == S.SUCCESS and ticks > 2
     assert np.allclose(drivers.motion.ee_pose(), drivers.motion.named_pose("home"))
+
+
+def test_record_attempt_fails_with_a_reason_before_any_attempt_and_records_one_after():
+    from harvest_bt.behaviours.episode import RecordAttempt
+
+    drivers = mock_drivers()
+    leaf = setup(RecordAttempt("Record", outcome="failure"), drivers)
+    assert tick(leaf) == S.FAILURE and leaf.feedback_message.startswith("no attempt started")
+    select_target(drivers)
+    leaf = setup(RecordAttempt("Record", outcome="failure"), drivers)
+    assert tick(leaf) == S.SUCCESS
+    [record] = reader(bbk.ATTEMPTS).get(bbk.ATTEMPTS)
+    assert record["attempt"] == 1 and record["success"] is False and record["failure_reason"] == "budget exceeded"
