@@ -25,10 +25,14 @@ class Detect(HarvestBehaviour):
     WRITES = bbk.ports(bbk.FRAME, bbk.DETECTIONS, bbk.FAILURE_REASON)
     DRIVERS = ("camera", "detector", "motion")
 
+    lost_in_a_row = 0  # frames lost since the last one that arrived (the end reason says how many)
+
     def update(self) -> Status:
         frame = self.drivers.camera.capture()
         if frame is None:
-            return fail(self, "lost frame: the camera returned no image")
+            self.lost_in_a_row += 1
+            return fail(self, f"lost frame: the camera returned no image ({self.lost_in_a_row} in a row)")
+        self.lost_in_a_row = 0
         frame.T_BC = np.asarray(self.drivers.motion.camera_pose(), float)
         try:
             detections = self.drivers.detector.detect(frame)

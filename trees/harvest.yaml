@@ -35,13 +35,16 @@ trees:
           - EndEpisode
 
   perceive:
-    description: "Detect (eq. 4) and build the candidate set (eq. 5-7)"
+    description: "Detect (eq. 4; a lost frame is captured again, up to lost_frames in a row) and build the candidate set (eq. 5-7)"
     root:
       Sequence:
         name: Perceive
         memory: true
         children:
-          - Detect
+          - Retry:
+              name: Capture
+              num_failures: $lost_frames
+              child: Detect
           - BuildCandidates: {c_min: $c_min, tau_z: $tau_z, window: $W, lambda_d: $lambda_d,
                               lambda_z: $lambda_z, delta: $delta, r: $r}
 

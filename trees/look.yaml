@@ -3,8 +3,7 @@
 # the target the scheduler would choose). Nothing moves.
 include: [params.yaml]
 params:
-  max_frames: 1000       # frames to look at (a recording may end sooner)
-  lost_frames: 5         # frames lost in a row that end the run (the end of a recording)
+  max_frames: 1000       # frames to look at (a recording may end sooner; lost_frames lost in a row end it too)
 
 trees:
   look:
@@ -20,14 +19,10 @@ trees:
                   name: EveryFrame
                   num_success: $max_frames
                   child:
-                    Retry:
-                      name: UntilAFrame
-                      num_failures: $lost_frames
-                      child:
-                        Sequence:
-                          name: LookOnce
-                          memory: true
-                          children:
-                            - Subtree: {tree: perceive}
-                            - Rank: {w_o: $w_o, w_d: $w_d, standoff: $standoff, workspace_diameter: $workspace_diameter}
+                    Sequence:
+                      name: LookOnce
+                      memory: true
+                      children:
+                        - Subtree: {tree: perceive}   # its Capture retries a lost frame, lost_frames in a row
+                        - Rank: {w_o: $w_o, w_d: $w_d, standoff: $standoff, workspace_diameter: $workspace_diameter}
           - EndEpisode

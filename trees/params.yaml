@@ -31,3 +31,5 @@ params:
   retract_distance: 0.40  # pull-back along the tool axis (stops at the home pose's distance from the base), m
   backoff_distance: 0.08  # back-off before a rescan, m
   reacquire_radius: 0.05  # distance within which a rescan finds the held target again, m
+  # Faults
+  lost_frames: 5        # frames lost in a row before a capture fails (the camera is gone; one retry per tick)

@@ -126,3 +126,21 @@ def test_variants_differ_on_the_same_scenario(library):
     assert not plain.attempts[0]["success"]
     assert [a["success"] for a in backoff.attempts] == [True]
     assert [a["success"] for a in retry.attempts] == [True]
+
+
+@pytest.mark.parametrize("tree", TREES)
+def test_a_lost_frame_in_the_scan_is_captured_again_and_the_harvest_goes_on(library, tree):
+    """Capture 0 is the first scan's frame: losing it costs one tick, not the episode."""
+    report, drivers = run(library, tree, lost_frames=[0, 1])
+    unbroken, _ = run(library, tree)
+    assert report.end_reason == unbroken.end_reason in ("no candidates", "plan exhausted")
+    assert [a["fruit_id"] for a in report.attempts] == [a["fruit_id"] for a in unbroken.attempts]
+    assert all(a["success"] for a in report.attempts), report.attempts
+
+
+def test_a_camera_that_is_gone_ends_the_episode_with_the_reason(library):
+    report, _ = run(library, "harvest", lost_frames=range(0, 100))
+    assert report.attempts == []
+    assert report.end_reason == "stopped: lost frame: the camera returned no image (5 in a row)"
+    report, _ = run(library, "harvest", params={"lost_frames": 2}, lost_frames=range(0, 100))
+    assert report.end_reason.endswith("(2 in a row)")
