@@ -3,25 +3,43 @@
 ``{type: learned, checkpoint: shipped:NAME | PATH, mask_threshold, min_pixels}`` is
 :class:`~.learned_detector.LearnedDetector` (any camera); ``{type: ground_truth, ...}`` is the
 sim's :class:`~.sim.devices.SimGroundTruthDetector` (the renderer's masks and annotated harvest
-points, degraded by its options), for ablations and tests; a sim profile only. Unknown options are
-a one-line ValueError naming them.
+points, degraded by its options), for ablations and tests; a sim profile only. The options of each
+are :data:`DETECTOR_SPEC`'s (types and ranges); a misspelt or out-of-range one is a one-line ValueError.
 """
 
 from __future__ import annotations
 
-import inspect
 from typing import Any
 
+from harvest_bt.config_schema import Section, Variants, check_config, value
 from harvest_bt.interfaces import Detector
 
 DETECTOR_TYPES = ("learned", "ground_truth")
 
+#: :class:`~.learned_detector.LearnedDetector`'s options
+LEARNED_OPTIONS = Section({
+    "checkpoint": value(str, description="a detector checkpoint folder, a train-detector run, or shipped:NAME"),
+    "mask_threshold": value(float, 0.0, 1.0, description="soft-mask level kept as the instance mask"),
+    "min_pixels": value(int, 0, description="smaller masks are dropped"),
+})
+#: :class:`~.sim.devices.SimGroundTruthDetector`'s options
+GROUND_TRUTH_OPTIONS = Section({
+    "pixel_noise": value(float, 0.0, description="std added to each harvest point (px)"),
+    "confidence": value(float, 0.0, 1.0, description="score of a fully visible fruit"),
+    "confidence_noise": value(float, 0.0, description="std added to the score"),
+    "dropout": value(float, 0.0, 1.0, description="probability that a fruit is missed in a frame"),
+    "min_pixels": value(int, 0, description="fruits with fewer visible pixels are not detected"),
+})
+#: a profile's ``detector`` entry
+DETECTOR_SPEC = Variants({"learned": LEARNED_OPTIONS, "ground_truth": GROUND_TRUTH_OPTIONS}, default="learned")
 
-def _checked(cls: type, options: dict[str, Any], what: str) -> dict[str, Any]:
-    allowed = [p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "world", "camera", "seed")]
-    unknown = sorted(set(options) - set(allowed))
-    if unknown:
-        raise ValueError(f"{what} detector: unknown option(s) {unknown} (allowed: {', '.join(allowed)})")
+
+def _checked(config: dict[str, Any], section: Section, what: str) -> dict[str, Any]:
+    """``config``'s options (without ``type``), or a one-line ValueError naming the first problem."""
+    options = {k: v for k, v in config.items() if k != "type"}
+    problems = check_config(options, section, f"{what} detector: detector")
+    if problems:
+        raise ValueError(problems[0] + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""))
     return options
 
 
@@ -37,8 +55,7 @@ def make_learned_detector(config: dict[str, Any]) -> Detector:
     """The learned detector of a ``{type: learned, ...}`` config."""
     from .learned_detector import LearnedDetector
 
-    options = {k: v for k, v in config.items() if k != "type"}
-    return LearnedDetector(**_checked(LearnedDetector, options, "learned"))
+    return LearnedDetector(**_checked(config, LEARNED_OPTIONS, "learned"))
 
 
 def make_sim_detector(config: dict[str, Any] | None, world: Any, camera: Any, seed: int) -> Detector:
@@ -49,5 +66,4 @@ def make_sim_detector(config: dict[str, Any] | None, world: Any, camera: Any, se
     kind = detector_type(config)
     if kind == "learned":
         return make_learned_detector(config)
-    options = {k: v for k, v in config.items() if k != "type"}
-    return SimGroundTruthDetector(world, camera, seed=seed, **_checked(SimGroundTruthDetector, options, "ground_truth"))
+    return SimGroundTruthDetector(world, camera, seed=seed, **_checked(config, GROUND_TRUTH_OPTIONS, "ground_truth"))

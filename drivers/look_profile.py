@@ -15,16 +15,16 @@ absent, the camera frame is the base frame). Nothing can move: the motion slot i
 
 from __future__ import annotations
 
-import inspect
 import time
 from typing import Any
 
 import numpy as np
 
+from harvest_bt.config_schema import Section, Variants, require, value
 from harvest_bt.interfaces import Drivers, MotionStatus, Policy
 from harvest_bt.method.params import EXECUTION
 
-from .detectors import detector_type, make_learned_detector
+from .detectors import LEARNED_OPTIONS, make_learned_detector
 
 
 class WallClock:
@@ -82,22 +82,26 @@ def mount_pose(mount: Any) -> np.ndarray:
     return T
 
 
+#: the look profile's config (harvest_bt.config_schema): checked before any driver is built; the
+#: detector is a learned one (a ground-truth detector needs the sim)
+CONFIG_SPEC = Section({
+    "camera": Section({"serial": value(str | None), "width": value(int, 32), "height": value(int, 32),
+                       "fps": value(int, 1), "bag": value(str | None, description="a recording to play"),
+                       "timeout_ms": value(int, 1), "realtime_playback": value(bool)}),
+    "detector": Variants({"learned": LEARNED_OPTIONS}, default="learned"),
+    "mount": Section({"position": value(tuple[float, float, float], description="m, base frame"),
+                      "rpy": value(tuple[float, float, float], description="rad")}),
+})
+
+
 def build(config: dict[str, Any], seed: int | None = None, *, control_rate: float = EXECUTION.control_rate,
           policy: Policy | None = None) -> Drivers:
     """The camera, the learned detector and the fixed mount; no arm, gripper, policy or referee."""
+    require(config, CONFIG_SPEC, "look profile")
     from .realsense import RealSenseCamera
 
-    unknown = set(config) - {"camera", "detector", "mount"}
-    if unknown:
-        raise ValueError(f"look profile: unknown config key(s) {sorted(unknown)} (allowed: camera, detector, mount)")
     camera_options = dict(config.get("camera") or {})
-    allowed = set(inspect.signature(RealSenseCamera.__init__).parameters) - {"self", "clock", "align_to_color"}
-    if set(camera_options) - allowed:
-        raise ValueError(f"look profile: unknown camera option(s) {sorted(set(camera_options) - allowed)} "
-                         f"(allowed: {', '.join(sorted(allowed))})")
     detector_config = dict(config.get("detector") or {"type": "learned"})
-    if detector_type(detector_config) != "learned":
-        raise ValueError("look profile: the detector must be type: learned (a ground-truth detector needs the sim)")
     mount = mount_pose(config.get("mount"))
     detector = make_learned_detector(detector_config)
     clock = WallClock()

@@ -12,11 +12,27 @@ from __future__ import annotations
 
 from typing import Any
 
+from harvest_bt.config_schema import Section, Variants, value
 from harvest_bt.interfaces import Policy
 
 from .demonstrator import ScriptedDemonstrator
 
 POLICY_TYPES = ("demonstrator", "act")
+
+#: :class:`~harvest_bt.drivers.demonstrator.ScriptedDemonstrator`'s options (a profile's ``demonstrator`` entry)
+DEMONSTRATOR_OPTIONS = Section({
+    "chunk_size": value(int, 1), "speed": value(float, 0.0, description="m/s"),
+    "rot_speed": value(float, 0.0, description="rad/s"), "final_speed": value(float, 0.0, description="m/s"),
+    "slow_zone": value(float, 0.0, description="m"), "standoff": value(float, 0.0, description="m"),
+    "grasp_depth": value(float, description="m past the harvest point"),
+    "align_tolerance": value(float, 0.0, description="m"), "close_tolerance": value(float, 0.0, description="m"),
+    "noise": value(float, 0.0, description="m per action"), "turn_zone": value(float, 0.0, description="m"),
+    "seed": value(int, 0),
+})
+#: a profile's ``policy`` entry
+POLICY_SPEC = Variants({"demonstrator": DEMONSTRATOR_OPTIONS,
+                        "act": Section({"checkpoint": value(str, description="a LeRobot checkpoint or shipped:NAME")})},
+                       default="demonstrator")
 
 
 def make_policy(policy_config: dict[str, Any], control_rate: float, seed: int,

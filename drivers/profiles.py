@@ -5,7 +5,7 @@ A profile is ``trees/profiles/<name>.yaml`` (or any path)::
     description: what it runs on
     backend: package.module:function   # function(config, seed, *, control_rate, policy=None) -> Drivers
     params: {k: 10}                    # tree parameter overrides for runs with this profile
-    config: {...}                      # handed to the backend as is
+    config: {...}                      # handed to the backend, checked first against its CONFIG_SPEC
 
 The backend is imported only when the profile is used, so the core never imports a concrete driver.
 It is called with the profile's ``config``, the run's seed, the tree's ``control_rate`` (Hz) and, when
@@ -25,6 +25,7 @@ from typing import Any
 
 import yaml
 
+from harvest_bt.config_schema import check_config
 from harvest_bt.interfaces import Drivers, Policy
 from harvest_bt.method.params import EXECUTION
 
@@ -44,14 +45,29 @@ class Profile:
     params: dict[str, Any] = field(default_factory=dict)
     config: dict[str, Any] = field(default_factory=dict)
 
-    def build(self, seed: int | None = None, *, control_rate: float = EXECUTION.control_rate,
-              policy: Policy | None = None) -> Drivers:
-        """Import the backend and build the drivers (see the module doc for the arguments)."""
+    def backend_function(self) -> tuple[Any, Any]:
+        """(the backend's module, its build function); ProfileError when it cannot be imported."""
         module_name, _, func_name = self.backend.partition(":")
         try:
-            func = getattr(importlib.import_module(module_name), func_name)
+            module = importlib.import_module(module_name)
+            return module, getattr(module, func_name)
         except (ImportError, AttributeError) as exc:
             raise ProfileError(f"{self.path}: backend '{self.backend}' cannot be loaded: {exc}") from exc
+
+    def check(self) -> None:
+        """Check the config against the backend's ``CONFIG_SPEC`` (when it declares one; see
+        :mod:`harvest_bt.config_schema`): ProfileError with every problem, before anything is built."""
+        module, _ = self.backend_function()
+        spec = getattr(module, "CONFIG_SPEC", None)
+        problems = check_config(self.config, spec) if spec is not None else []
+        if problems:
+            raise ProfileError(f"{self.path}: " + "; ".join(problems))
+
+    def build(self, seed: int | None = None, *, control_rate: float = EXECUTION.control_rate,
+              policy: Policy | None = None) -> Drivers:
+        """Check the config, import the backend and build the drivers (see the module doc for the arguments)."""
+        self.check()
+        _, func = self.backend_function()
         try:
             inspect.signature(func).bind(self.config, seed, control_rate=control_rate, policy=policy)
         except (TypeError, ValueError) as exc:

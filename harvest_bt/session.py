@@ -21,10 +21,11 @@ from pathlib import Path
 from typing import Any
 
 from harvest_bt.drivers.policies import make_policy
-from harvest_bt.drivers.profiles import Profile, load_profile
+from harvest_bt.drivers.profiles import Profile, ProfileError, load_profile
 from harvest_bt.interfaces import Drivers, Policy
 from harvest_bt.method.params import EXECUTION
 from harvest_bt.run import RunReport, run_tree
+from harvest_bt.tree.errors import did_you_mean
 from harvest_bt.tree.loader import TreeLibrary, default_tree_paths
 
 #: The tree parameter that sets the control rate (Hz); trees without it run at EXECUTION's.
@@ -53,6 +54,12 @@ class Session:
             prof = prof.with_config(config)
         if library is None:
             library = TreeLibrary.load(default_tree_paths() + [Path(p) for p in trees])
+        prof.check()  # the config against the backend's schema
+        known = {name for t in library.names() for name in library.params_of(t)}
+        for name in prof.params:
+            if name not in known:
+                raise ProfileError(f"{prof.path}: params: {name!r} is no tree's parameter"
+                                   f"{did_you_mean(str(name), sorted(known))}")
         scope = library.params_of(tree)
         overrides = {k: v for k, v in prof.params.items() if k in scope}
         overrides.update(params or {})

@@ -47,7 +47,7 @@ CASES = [
     (["run", "harvest", "--profile", "mock", "--seed", "-1"], "--seed must be ≥ 0, got -1"),
     (["run", "harvest", "--profile", "mock", "--max-ticks", "-5"], "--max-ticks must be ≥ 1, got -5"),
     (["run", "harvest", "--profile", "{root}/backend.yaml"], "backend 'json:dumps' must be callable as"),
-    (["run", "harvest", "--profile", "{root}/typo.yaml"], "ground_truth detector: unknown option(s) ['pixel_nosie']"),
+    (["run", "harvest", "--profile", "{root}/typo.yaml"], "config.detector: unknown key 'pixel_nosie' (did you mean 'pixel_noise'?)"),
     (["export", "harvest", "--format", "btcpp", "--out", "{root}/a-file/x.xml"], "{root}/a-file is a file, not a folder"),
     (["validate", "{root}/no-trees"], "{root}/no-trees: no tree files (*.yaml, *.yml) in this directory"),
     (["validate", "{root}/utf16.yaml"], "is it UTF-16 without a byte-order mark?"),

@@ -6,13 +6,27 @@ from typing import Any
 
 import numpy as np
 
-from harvest_bt.method.transforms import pose_to_matrix, matrix_to_rotvec
+from harvest_bt.config_schema import Section, require, value
 from harvest_bt.interfaces import Drivers, Policy
 from harvest_bt.method.params import EXECUTION
+from harvest_bt.method.transforms import matrix_to_rotvec, pose_to_matrix
 
 from .devices import (R_FORWARD, ManualClock, MockArm, MockCamera, MockDetector, MockGripper, MockMotion,
                       MockReferee, ServoPolicy)
 from .scene import MockScene
+
+
+#: the mock profile's config (harvest_bt.config_schema): checked before any driver is built
+CONFIG_SPEC = Section({
+    "camera": Section({"width": value(int, 32), "height": value(int, 32), "f": value(float, 1.0, description="px"),
+                       "hand_eye_translation": value(tuple[float, float, float], description="m, TCP frame")}),
+    "home": value(tuple[float, float, float], description="TCP position at home (m)"),
+    "policy": Section({"chunk_size": value(int, 1), "step": value(float, 0.0, description="m per action")}),
+    "confidence": value(float, 0.0, 1.0),
+    "grasp_radius": value(float, 0.0, description="m"),
+    "lost_frames": value(list[int], description="capture indices that return no frame"),
+    "scene": Section({"fruits": value(list), "leaves": value(list | None), "dropouts": value(dict)}),
+})
 
 
 def build(config: dict[str, Any], seed: int | None = None, *, control_rate: float = EXECUTION.control_rate,
@@ -20,6 +34,7 @@ def build(config: dict[str, Any], seed: int | None = None, *, control_rate: floa
     """Mock drivers on one scripted scene; ``seed`` jitters the fruit positions by up to ±1 cm.
 
     ``control_rate`` is the tree's (Hz); ``policy``, when given, replaces the servo policy."""
+    require(config, CONFIG_SPEC, "mock profile")
     scene = MockScene.from_config(config.get("scene", {}))
     if seed is not None:
         rng = np.random.default_rng(seed)

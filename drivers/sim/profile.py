@@ -9,7 +9,8 @@ n ≥ 1: another layout of the preset's kind, :func:`~.presets.preset_variant`),
 ``demonstrator`` (:class:`~harvest_bt.drivers.demonstrator.ScriptedDemonstrator` options), ``appearance``
 (a randomised look: ``seed`` and :class:`~.appearance.AppearanceRanges` entries; absent: the default
 look), ``motion``
-(:class:`~harvest_bt.motion.executor.CartesianExecutor` options), ``bin_pose``.
+(:class:`~harvest_bt.motion.executor.CartesianExecutor` options), ``bin_position``. :data:`CONFIG_SPEC`
+holds their types and ranges; the profile is checked against it before anything is built.
 """
 
 from __future__ import annotations
@@ -19,8 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from harvest_bt.drivers.detectors import make_sim_detector
-from harvest_bt.drivers.policies import make_policy
+from harvest_bt.config_schema import Section, require, value
+from harvest_bt.drivers.detectors import DETECTOR_SPEC, make_sim_detector
+from harvest_bt.drivers.policies import DEMONSTRATOR_OPTIONS, POLICY_SPEC, make_policy
 from harvest_bt.motion.config import ArmLimits, load_arm_config
 from harvest_bt.motion.executor import CartesianExecutor
 from harvest_bt.motion.kinematics import ArmKinematics
@@ -34,6 +36,27 @@ from .home import home_q
 from .presets import list_layouts, preset_variant
 from .render import CameraConfig, SimRenderer
 from .world import SimWorld
+
+#: the sim profile's config (harvest_bt.config_schema): checked before any driver is built
+CONFIG_SPEC = Section({
+    "layout": value(str | None, choices=(*list_layouts(), None), description="a named layout; null: generated"),
+    "layout_params": Section(open=True),     # the generator's arguments, checked by generate_layout
+    "layout_variant": value(int | None, 0),
+    "timestep": value(float, 1e-5, 0.01, description="physics step (s)"),
+    "servo_rate": value(float, 1.0, description="Hz"),
+    "camera": Section({
+        "width": value(int, 32), "height": value(int, 32), "fx": value(float, 1.0), "fy": value(float, 1.0),
+        "cx": value(float), "cy": value(float), "near": value(float, 0.0), "far": value(float, 0.0),
+        "depth_noise": value(float, 0.0), "edge_holes": value(int, 0), "edge_threshold": value(float, 0.0),
+        "dropout": value(float, 0.0, 1.0), "seed": value(int, 0)}),
+    "detector": DETECTOR_SPEC,
+    "appearance": Section(open=True),        # seed and AppearanceRanges entries, checked by appearance_from_config
+    "lost_frame_rate": value(float, 0.0, 1.0, description="probability that a capture returns no frame"),
+    "policy": POLICY_SPEC,
+    "demonstrator": DEMONSTRATOR_OPTIONS,
+    "motion": Section(open=True),            # CartesianExecutor options, checked by it
+    "bin_position": value(tuple[float, float, float], description="TCP over the bin (m, base frame)"),
+})
 
 # Over the bin: the home configuration turned to face −y (joint1 − π/2), reaching out over the bin's
 # centre 25 cm above its rim; the bin is reached and left by a joint-space move.
@@ -109,6 +132,7 @@ def build(config: dict[str, Any], seed: int | None = None, *, control_rate: floa
 
     ``control_rate`` is the tree's (Hz); ``policy``, when given, drives the arm instead of the one
     the config's ``policy`` names (a checkpoint loaded once for many runs)."""
+    require(config, CONFIG_SPEC, "sim profile")
     noise_seed = 0 if seed is None else int(seed)
     camera_config = CameraConfig(**_options(CameraConfig, dict(config.get("camera", {}), seed=noise_seed), "camera"))
     layout = select_layout(config, seed)

@@ -360,6 +360,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     logging.basicConfig(level=logging.WARNING if not getattr(args, "verbose", False) else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")
+    from harvest_bt.drivers.profiles import ProfileError
     from harvest_bt.tree.errors import TreeLoadError
     from harvest_bt.tree.plugins import PluginError
     from harvest_bt.viz.dot import GraphvizMissing
@@ -375,7 +376,7 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as err:
         print(f"harvest-bt: error: {err}", file=sys.stderr)
         return EXIT_USAGE
-    except (GraphvizMissing, PluginError) as err:
+    except (GraphvizMissing, PluginError, ProfileError) as err:
         print(f"harvest-bt: error: {err}", file=sys.stderr)
         return EXIT_USAGE
     except BrokenPipeError:

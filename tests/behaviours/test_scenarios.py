@@ -139,8 +139,8 @@ def test_a_lost_frame_in_the_scan_is_captured_again_and_the_harvest_goes_on(libr
 
 
 def test_a_camera_that_is_gone_ends_the_episode_with_the_reason(library):
-    report, _ = run(library, "harvest", lost_frames=range(0, 100))
+    report, _ = run(library, "harvest", lost_frames=list(range(100)))
     assert report.attempts == []
     assert report.end_reason == "stopped: lost frame: the camera returned no image (5 in a row)"
-    report, _ = run(library, "harvest", params={"lost_frames": 2}, lost_frames=range(0, 100))
+    report, _ = run(library, "harvest", params={"lost_frames": 2}, lost_frames=list(range(100)))
     assert report.end_reason.endswith("(2 in a row)")

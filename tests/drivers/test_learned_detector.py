@@ -69,11 +69,13 @@ def test_empty_image_and_depth_without_values(checkpoint):
 
 def test_profile_entries(checkpoint):
     assert isinstance(make_learned_detector({"type": "learned", "checkpoint": str(checkpoint)}), LearnedDetector)
-    with pytest.raises(ValueError, match=r"learned detector: unknown option\(s\) \['checkpiont'\]"):
+    with pytest.raises(ValueError, match=r"learned detector: .*unknown key 'checkpiont' \(did you mean 'checkpoint'\?\)"):
         make_learned_detector({"type": "learned", "checkpiont": "x"})
+    with pytest.raises(ValueError, match=r"mask_threshold = 1.5 is above the maximum 1.0"):
+        make_learned_detector({"type": "learned", "checkpoint": str(checkpoint), "mask_threshold": 1.5})
     with pytest.raises(ValueError, match="unknown detector type 'yolo'"):
         make_sim_detector({"type": "yolo"}, None, None, 0)
-    with pytest.raises(ValueError, match=r"ground_truth detector: unknown option\(s\) \['pixel_nosie'\]"):
+    with pytest.raises(ValueError, match=r"ground_truth detector: .*unknown key 'pixel_nosie'"):
         make_sim_detector({"type": "ground_truth", "pixel_nosie": 1.0}, None, None, 0)
     with pytest.raises(DetectorCheckpointError, match="detector checkpoint not found"):
         make_learned_detector({"type": "learned", "checkpoint": "/no/such/dir"})

@@ -71,9 +71,9 @@ def test_the_mount_and_what_cannot_move(setup):
         mount.execute_action(np.zeros(7))
     mount.stop()
     _, checkpoint = setup
-    with pytest.raises(ValueError, match="unknown camera option"):
+    with pytest.raises(ValueError, match=r"config.camera: unknown key 'bagg' \(did you mean 'bag'\?\)"):
         build({"camera": {"bagg": "x"}, "detector": {"type": "learned", "checkpoint": str(checkpoint)}})
-    with pytest.raises(ValueError, match="must be type: learned"):
+    with pytest.raises(ValueError, match=r"config.detector.type = 'ground_truth' is not one of 'learned'"):
         build({"detector": {"type": "ground_truth"}})
-    with pytest.raises(ValueError, match="unknown config key"):
+    with pytest.raises(ValueError, match="config: unknown key 'arm'"):
         build({"arm": {}})
