@@ -83,7 +83,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
     names = library.names()
     for name in names:
         library.build(name)
-    print(f"ok: {len(names)} trees valid ({', '.join(names)})")
+    shown = ", ".join(names[:40]) + (f", … and {len(names) - 40} more" if len(names) > 40 else "")
+    print(f"ok: {len(names)} trees valid ({shown})")
     return 0
 
 

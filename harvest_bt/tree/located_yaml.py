@@ -1,7 +1,8 @@
 """YAML → plain Python values that remember where they came from.
 
 The loader must point every error at the YAML node to fix, so it cannot use ``yaml.safe_load``
-(which forgets positions). Here a document is composed with PyYAML's ``SafeLoader`` and the node
+(which forgets positions). Here a document is composed with PyYAML's ``CSafeLoader`` (libyaml; the
+pure-Python ``SafeLoader`` where PyYAML was built without it) and the node
 graph converted by hand: mappings become :class:`LocatedDict` and sequences :class:`LocatedList`
 (``dict``/``list`` subclasses carrying their own :class:`Mark` and the marks of their keys, values and
 items); scalars stay plain Python values (their marks live in the enclosing container). Scalars are
@@ -9,7 +10,7 @@ constructed by the SafeLoader itself, so YAML 1.1 typing (ints, floats, bools, n
 
 Faults become :class:`~harvest_bt.tree.errors.TreeError`: syntax errors at the problem mark, duplicate
 mapping keys, non-scalar keys, merge keys (``<<``), unsupported tags, an empty file, nesting deeper
-than :data:`MAX_DEPTH` (PyYAML composes recursively: deeper would overflow Python's stack), and a
+than :data:`MAX_DEPTH` (the conversion here is recursive), and a
 document whose aliases expand past :data:`MAX_VALUES` values (aliases of lists of aliases grow
 exponentially, the "billion laughs"; it is refused before anything is expanded).
 """
@@ -75,22 +76,26 @@ class Document:
     errors: list[TreeError] = field(default_factory=list)
 
 
-class _DepthLimitedLoader(yaml.SafeLoader):
-    """PyYAML's SafeLoader, refusing to compose collections nested deeper than :data:`MAX_DEPTH`."""
+#: libyaml's parser through PyYAML when it is there (five times faster on a large file; it refuses
+#: nesting beyond its own limit with a ScannerError); PyYAML's pure-Python one otherwise
+_Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
-    def __init__(self, stream: str) -> None:
-        super().__init__(stream)
-        self._depth = 0
 
-    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
-        self._depth += 1
-        try:
-            if self._depth > MAX_DEPTH:
-                raise yaml.composer.ComposerError(None, None, f"nested deeper than {MAX_DEPTH} levels",
-                                                  self.peek_event().start_mark)
-            return super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
+def _too_deep(root: yaml.Node) -> yaml.Node | None:
+    """The first node nested deeper than :data:`MAX_DEPTH` (None if there is none); walked with a
+    stack, as the pure-Python composer may already have gone that deep."""
+    stack = [(root, 1)]
+    seen: set[int] = set()
+    while stack:
+        node, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            return node
+        if isinstance(node, yaml.ScalarNode) or id(node) in seen:
+            continue
+        seen.add(id(node))
+        children = node.value if isinstance(node, yaml.SequenceNode) else [n for pair in node.value for n in pair]
+        stack.extend((child, depth + 1) for child in reversed(children))
+    return None
 
 
 def _expanded_size(root: yaml.Node) -> int:
@@ -114,10 +119,15 @@ def parse(text: str, file: str) -> Document:
     """Parse one YAML document; ``file`` is the name used in marks and errors."""
     loader = None
     try:
-        loader = _DepthLimitedLoader(text)  # checks the characters already
+        loader = _Loader(text)  # checks the characters already
         node = loader.get_single_node()
         if node is None:
             return Document(errors=[TreeError(file, 1, 1, "", "file is empty")])
+        deep = _too_deep(node)
+        if deep is not None:
+            start = deep.start_mark
+            return Document(errors=[TreeError(file, start.line + 1, start.column + 1, "",
+                                              f"invalid YAML: nested deeper than {MAX_DEPTH} levels")])
         if _expanded_size(node) > MAX_VALUES:
             start = node.start_mark
             return Document(errors=[TreeError(file, start.line + 1, start.column + 1, "",

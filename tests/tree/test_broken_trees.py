@@ -11,6 +11,7 @@ from pathlib import Path
 
 import py_trees
 import pytest
+import yaml
 
 from harvest_bt.tree import located_yaml
 from harvest_bt.tree.errors import TreeError, TreeLoadError, format_errors
@@ -20,6 +21,8 @@ from standins import Detect, Execute, TrackTarget, standin_registry
 
 
 CORPUS = Path(__file__).parent / "broken_trees"
+#: the syntax errors' wording is libyaml's (PyYAML's wheels carry it; the loader uses it when there)
+pytestmark = pytest.mark.skipif(not yaml.__with_libyaml__, reason="messages are worded by libyaml")
 EXPECT = "# expect: "
 
 
@@ -91,8 +94,7 @@ def test_all_errors_of_all_files_are_reported_in_one_pass(registry: Registry, tm
         f"{one}:7:34: harvest/Sequence/TrackTarget: parameter 'T_max' = -1 is below the minimum 0",
         f"{one}:7:45: harvest/Sequence/TrackTarget: parameter 'alpha' = 2.0 is above the maximum 1.0",
         f"{one}:8:29: harvest/Sequence/elsewhere: unknown tree 'elsewhere'",
-        f"{three}:2:1: invalid YAML: expected the node content, but found '<stream end>'"
-        " (while parsing a flow node at 2:1)",
+        f"{three}:2:1: invalid YAML: did not find expected node content (while parsing a flow node at 2:1)",
         f"{two}:3:38: other/Inverter: Inverter takes no parameters, got 'extra'",
     ]
 

@@ -1,4 +1,4 @@
-# expect: 5:62: invalid YAML: expected ',' or ']', but got '}' (while parsing a flow sequence at 5:42)
+# expect: 5:62: invalid YAML: did not find expected ',' or ']' (while parsing a flow sequence at 5:42)
 trees:
   harvest:
     root:
