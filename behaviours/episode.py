@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
-
 from harvest_bt import blackboard as bbk
+from harvest_bt.attempt_record import attempt_record
 from harvest_bt.tree.registry import register_leaf
 from harvest_bt.tree.spec import HarvestBehaviour, ParamInfo
 
@@ -81,24 +80,8 @@ class RecordAttempt(HarvestBehaviour):
             return Status.FAILURE
         succeeded = self.params["outcome"] == "success"
         reason = None if succeeded else (self.read(bbk.FAILURE_REASON) or self.params["default_reason"])
-        record = {
-            "attempt": int(self.read(bbk.ATTEMPT_INDEX, 0)),
-            "fruit_id": self.read(bbk.SOURCE_ID),
-            "phi": float(self.read(bbk.PHI, float("nan"))),
-            "P_selected": np.asarray(self.read(bbk.P_SELECTED), float).round(5).tolist(),
-            "outcome": self.params["outcome"],
-            "success": succeeded,
-            "approach": None,
-            "failure_reason": reason,
-            "duration_s": round(float(self.drivers.clock.now() - self.read(bbk.T_START, 0.0)), 4),
-            "t_start": round(float(self.read(bbk.T_START, 0.0)), 4),  # on the run clock, as frame stamps
-            "t_end": round(float(self.drivers.clock.now()), 4),
-        }
-        referee = self.drivers.referee
-        if referee is not None:
-            verdict = referee.judge(self.params["outcome"], reason)
-            record.update({k: v for k, v in verdict.items() if k != "reason"}, failure_reason=verdict["reason"])
-        record["cycle_time_s"] = record["duration_s"] if record["success"] else None
+        record = attempt_record(self.read, self.drivers.clock.now(), self.params["outcome"], reason,
+                                self.drivers.referee)
         self.write(bbk.ATTEMPTS, list(self.read(bbk.ATTEMPTS, [])) + [record])
         self.write(bbk.FAILURE_REASON, None)
         self.feedback_message = f"attempt {record['attempt']}: {'success' if record['success'] else reason}"

@@ -22,6 +22,7 @@ from typing import Any
 import py_trees
 
 from harvest_bt import blackboard as bbk
+from harvest_bt.attempt_record import attempt_record
 from harvest_bt.metrics import summarise
 from harvest_bt.outputs import OutputDir, OutputError, npz_bytes, write_atomic, write_failure
 from harvest_bt.interfaces import Drivers
@@ -103,8 +104,11 @@ def _run(root: py_trees.behaviour.Behaviour, name: str, drivers: Drivers, claim:
     out_dir = claim.path if claim is not None else None
     recorder = TickRecorder(root, out_dir / "ticks.jsonl" if out_dir else None)
     reader = py_trees.blackboard.Client(name="harvest-bt-run")
-    for key in (bbk.ATTEMPTS, bbk.END_REASON):
+    for key in (bbk.ATTEMPTS, bbk.END_REASON, bbk.ATTEMPT_INDEX, bbk.SOURCE_ID, bbk.PHI, bbk.P_SELECTED, bbk.T_START):
         reader.register_key(key=key, access=py_trees.common.Access.READ)
+
+    def read(key: str, default: Any = None) -> Any:
+        return reader.get(key) if reader.exists(key) else default
     trace = (TraceRecorder(drivers) if out_dir is not None and drivers.motion is not None and drivers.arm is not None
              else None)
     if trace is not None:
@@ -146,6 +150,11 @@ def _run(root: py_trees.behaviour.Behaviour, name: str, drivers: Drivers, claim:
             late.append(exc.signum)
     wall = time.perf_counter() - t0_wall
     done = attempts()
+    if result.error is not None and read(bbk.T_START) is not None and int(read(bbk.ATTEMPT_INDEX, 0)) > len(done):
+        # a fault halted the tree mid-attempt: the attempt is a failure whose reason is the fault
+        record = attempt_record(read, float(drivers.clock.now()), "failure", None, drivers.referee)
+        record["failure_reason"] = f"fault: {result.error}"
+        done.append(record)
     end_reason = reader.get(bbk.END_REASON) if reader.exists(bbk.END_REASON) else None
     if result.error is not None:
         end_reason = f"fault: {result.error}"

@@ -96,6 +96,10 @@ def test_a_nan_chunk_fails_the_attempt_and_a_crash_halts_with_the_arm_at_rest(li
     report = run_tree(library, "harvest", drivers, out_dir=tmp_path)
     assert report.attempts[0]["failure_reason"] == "policy returned NaN/inf actions"
     assert report.error is not None and report.error.path.endswith("/Cycle/QueryPolicy")
+    # the attempt the crash cut short is recorded, as a failure whose reason is the fault
+    assert len(report.attempts) == 2 and report.attempts[1]["attempt"] == 2
+    assert report.attempts[1]["failure_reason"].startswith("fault: tree 'harvest': node 'harvest/")
+    assert report.attempts[1]["failure_reason"].endswith("RuntimeError: policy crashed")
     assert drivers.arm.stopped
     assert np.abs(drivers.arm.joint_velocities()).max() < 0.05
     assert check_limits(dict(np.load(tmp_path / "trace.npz"))) == []
