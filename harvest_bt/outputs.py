@@ -29,8 +29,9 @@ RESERVE_FILE = ".harvest-bt.reserve"
 RESERVE_BYTES = 256 * 1024
 
 
-class OutputError(RuntimeError):
-    """An output directory or file that cannot be used, in one line."""
+class OutputError(OSError):
+    """An output directory or file that cannot be used, in one line (an OSError: what catches a
+    failed write catches it)."""
 
 
 def write_failure(exc: OSError, path: Path | str) -> str:

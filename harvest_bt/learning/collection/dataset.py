@@ -17,10 +17,11 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import shutil
 from pathlib import Path
 from typing import Any
+
+from harvest_bt.outputs import write_atomic
 
 from .schema import DATASET_FEATURES, FPS, image_shape_of
 
@@ -34,9 +35,7 @@ _DATA_DIRS = ("data", "videos", "meta/episodes")
 
 
 def _write_json_atomic(path: Path, data: Any) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True))
-    os.replace(tmp, path)
+    write_atomic(path, json.dumps(data, indent=1, sort_keys=True))
 
 
 def _dataset_files(root: Path) -> list[str]:
@@ -100,9 +99,7 @@ def _read_log(root: Path) -> list[dict[str, Any]]:
 
 
 def _rewrite_log(root: Path, entries: list[dict[str, Any]]) -> None:
-    tmp = root / (LOG_FILE + ".tmp")
-    tmp.write_text("".join(json.dumps(e) + "\n" for e in entries))
-    os.replace(tmp, root / LOG_FILE)
+    write_atomic(root / LOG_FILE, "".join(json.dumps(e) + "\n" for e in entries))
 
 
 def open_collection(out_dir: Path, settings: dict[str, Any], identity: dict[str, Any],

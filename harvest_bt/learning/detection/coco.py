@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from harvest_bt.detection.model import CATEGORY, KEYPOINT
+from harvest_bt.outputs import write_atomic
 
 #: the category block of every dataset this project writes
 CATEGORIES = [{"id": 1, "name": CATEGORY, "supercategory": CATEGORY, "keypoints": [KEYPOINT], "skeleton": []}]
@@ -236,11 +237,8 @@ def _keypoint(ann: dict[str, Any], index: int | None) -> tuple[float, float, int
 def write_coco(path: str | Path, images: list[dict[str, Any]], annotations: list[dict[str, Any]],
                info: dict[str, Any]) -> None:
     """Write a dataset atomically (a temporary file renamed over ``path``)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps({"info": info, "images": images, "annotations": annotations,
-                               "categories": CATEGORIES}), encoding="utf-8")
-    tmp.replace(path)
+    write_atomic(Path(path), json.dumps({"info": info, "images": images, "annotations": annotations,
+                                         "categories": CATEGORIES}))
 
 
 def coco_annotation(ann_id: int, image_id: int, mask: np.ndarray, keypoint: tuple[float, float, int],

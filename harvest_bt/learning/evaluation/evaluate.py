@@ -53,8 +53,9 @@ from harvest_bt.drivers.profiles import Profile
 from harvest_bt.drivers.sim import presets as sim_layouts
 from harvest_bt.method.params import EXECUTION
 from harvest_bt.metrics import summarise
+from harvest_bt.outputs import write_atomic
 
-from .tables import seed_text, table1_markdown, write_tables, write_text_atomic
+from .tables import seed_text, table1_markdown, write_tables
 
 log = logging.getLogger("harvest_bt.evaluate")
 
@@ -326,7 +327,7 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
             state["lateral_gain"] = {n: lateral_gain(r) for n, r in query_records.items() if r}
             state["turn_taken"] = {n: turn_taken(r) for n, r in query_records.items() if r}
         report.files["eval_json"] = out_dir / "eval.json"
-        write_text_atomic(report.files["eval_json"], json.dumps(state, indent=1, ensure_ascii=False))
+        write_atomic(report.files["eval_json"], json.dumps(state, indent=1, ensure_ascii=False))
 
     for name in methods:  # fresh logs: an evaluation folder is one evaluation
         mdir = out_dir / dirs[name]

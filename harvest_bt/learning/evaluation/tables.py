@@ -13,7 +13,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -21,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from harvest_bt.metrics import PHI_BINS, summarise
+from harvest_bt.outputs import write_atomic
 
 if TYPE_CHECKING:
     from .evaluate import MethodResult
@@ -219,12 +219,6 @@ def _pct_or_none(x: float | None) -> float | None:
 # writing
 
 
-def write_text_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def write_tables(methods: dict[str, MethodResult], out_dir: Path, cases: int, extra: dict[str, Any] | None = None
                  ) -> dict[str, Path]:
     """Write Tables I and II (md/csv/json) and their plots into ``out_dir``; returns the paths."""
@@ -236,20 +230,20 @@ def write_tables(methods: dict[str, MethodResult], out_dir: Path, cases: int, ex
     extra = extra or {}
     where = (f"Layouts {', '.join(extra['layouts'])}; seed {seed_text(extra.get('seed', 0))}.\n\n"
              if extra.get("layouts") else "")
-    write_text_atomic(files["table1_md"], "# Table I: harvesting performance\n\n" + where
+    write_atomic(files["table1_md"], "# Table I: harvesting performance\n\n" + where
                        + table1_markdown(methods, cases))
-    write_text_atomic(files["table1_csv"], _csv(rows1, ["method", "status", "success_rate", "success_ci95",
+    write_atomic(files["table1_csv"], _csv(rows1, ["method", "status", "success_rate", "success_ci95",
                                                          "approach_rate",
                                                          "mean_cycle_time_s", "attempts", "successes", "cases",
                                                          "failure_reasons", "error", "spec", "policy"]))
-    write_text_atomic(files["table1_json"], json.dumps({"cases": cases, **extra, "methods": rows1},
+    write_atomic(files["table1_json"], json.dumps({"cases": cases, **extra, "methods": rows1},
                                                         indent=1, ensure_ascii=False))
     rows2 = table2_rows(methods)
-    write_text_atomic(files["table2_md"], "# Table II: by occlusion index φ\n\n" + where + table2_markdown(methods))
-    write_text_atomic(files["table2_csv"], _csv(rows2, ["method", "status", "phi_range", "attempts", "successes",
+    write_atomic(files["table2_md"], "# Table II: by occlusion index φ\n\n" + where + table2_markdown(methods))
+    write_atomic(files["table2_csv"], _csv(rows2, ["method", "status", "phi_range", "attempts", "successes",
                                                          "success_rate", "success_ci95", "approach_rate",
                                                          "mean_cycle_time_s"]))
-    write_text_atomic(files["table2_json"], json.dumps({**extra, "bins": [list(b) for b in PHI_BINS],
+    write_atomic(files["table2_json"], json.dumps({**extra, "bins": [list(b) for b in PHI_BINS],
                                                          "rows": rows2},
                                                         indent=1, ensure_ascii=False))
     names = list(methods)
