@@ -257,7 +257,8 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
              tree: str = "harvest",
              progress: bool = True, profile: str | Path | Profile = "sim", max_rounds: int = 4, dumps: bool = False,
              trees: list[str] | None = None, params: dict[str, Any] | None = None,
-             max_ticks: int = 200_000, layouts: Sequence[str] = EVAL_LAYOUTS, queries: bool = False) -> EvalReport:
+             max_ticks: int = 200_000, layouts: Sequence[str] = EVAL_LAYOUTS, queries: bool = False,
+             keep_going: bool = False) -> EvalReport:
     """Evaluate each method on ``cases`` attempts over the preset layouts; write the tables (see the module doc).
 
     ``methods``: name → ``None``/``"demonstrator"`` (scripted demonstrator) or an ACT checkpoint path.
@@ -270,7 +271,9 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     crashes is recorded as failed and the others still run. Ctrl-C stops after writing what was done (``interrupted=True``).
     ``queries``: for every checkpoint method also write ``queries.jsonl`` (each policy query beside the
     scripted demonstrator's chunk from the same state, with the attempt's ids; :mod:`.query_log`) and
-    its lateral gain in ``eval.json``.
+    its lateral gain in ``eval.json``. ``keep_going``: a fault in a run (a driver or the policy that
+    raised) ends only its episode, which records it (``episodes.jsonl``: ``fault``), and the method
+    goes on; by default it fails the method (measuring faults is what ``keep_going`` is for).
     """
     from tqdm import tqdm
 
@@ -387,7 +390,7 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
                     bar.update(1)
 
                 drivers = None
-                end_reason, error = None, None
+                end_reason, error, fault = None, None, None
                 try:
                     episode_session = session.with_config({"layout": ep["layout"], "layout_variant": ep["variant"],
                                                            "policy": {"type": DEMONSTRATOR}})
@@ -407,7 +410,9 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
                         on_attempt(record)
                     end_reason = run.end_reason
                     if run.error is not None:
-                        error = f"fault on {ep['layout']} (round {ep['round']}): {one_line(run.error)}"
+                        fault = f"fault on {ep['layout']} (round {ep['round']}): {one_line(run.error)}"
+                        if not keep_going:
+                            error = fault
                 except Exception as exc:  # the policy (or a driver) raised: the method fails, the others run
                     error = f"crash on {ep['layout']} (round {ep['round']}): {one_line(exc)}"
                     log.debug("method %s crashed", name, exc_info=True)
@@ -416,7 +421,8 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
                         drivers.close()
                 got = m.attempts[before:]
                 episode = dict(meta, attempts=len(got), successes=sum(1 for a in got if a["success"]),
-                               end_reason=end_reason, error=error, wall_s=round(time.perf_counter() - t_ep, 2))
+                               end_reason=end_reason, error=error, wall_s=round(time.perf_counter() - t_ep, 2),
+                               **({"fault": fault} if fault else {}))
                 m.episodes.append(episode)
                 with open(mdir / "episodes.jsonl", "a") as fh:
                     fh.write(json.dumps(episode, ensure_ascii=False) + "\n")
