@@ -6,7 +6,8 @@ the sim's ground-truth detector (its dropout is one of the faults) and the fault
 :mod:`harvest_bt.drivers.faults`. A fault that halts a run ends only its episode (``keep_going``).
 For every run the dumps are checked: no joint-limit or velocity violation in ``trace.npz``
 (:func:`harvest_bt.trace.check_limits`), and ``ticks.jsonl``, ``attempts.json``, ``summary.json``
-and ``trace.npz`` all present and readable. Writes ``faults.md`` and ``faults.json`` into ``--out``.
+and ``trace.npz`` all present and readable. Writes ``faults.md`` and ``faults.json`` into ``--out``;
+run the same command again after a stop and the cells already measured are kept.
 
     python benchmarks/faults.py [--cases 25] [--seed 0] [--out runs/faults] [--conditions NAME,...]
 """
@@ -16,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import time
 from collections import Counter
 from dataclasses import replace
@@ -83,11 +85,12 @@ def measure(name: str, condition: dict[str, Any], tree: str, cases: int, seed: i
     s = method.summary
     faults = [e["fault"] for e in method.episodes if e.get("fault")]
     ends = Counter(end_kind(e) for e in method.episodes)
-    return {"condition": name, "tree": tree, "attempts": s["attempts"], "successes": s["successes"],
+    return {"condition": name, "tree": tree, "cases": cases, "seed": seed, "attempts": s["attempts"], "successes": s["successes"],
             "success_rate": s["success_rate"], "success_ci": s["success_ci95"],
             "approach_rate": s["approach_rate"], "failures": s["failure_reasons"],
             "episodes": len(method.episodes), "faults": len(faults), "ends": dict(ends),
-            "crashed": method.error, "wall_s": round(time.perf_counter() - t0, 1), **check_dumps(out / "hp-act")}
+            "crashed": method.error, "interrupted": report.interrupted, "wall_s": round(time.perf_counter() - t0, 1),
+            **check_dumps(out / "hp-act")}
 
 
 def end_kind(episode: dict[str, Any]) -> str:
@@ -143,15 +146,25 @@ def main() -> None:
     if unknown:
         raise SystemExit(f"unknown condition(s) {unknown}; known: {', '.join(CONDITIONS)}")
     out = Path(args.out)
-    rows = []
-    for i, name in enumerate(names):
+    results = out / "faults.json"
+    # resumable: the cells already measured to the end (same cases and seed) are kept
+    rows = [r for r in (json.loads(results.read_text()) if results.exists() else [])
+            if r.get("interrupted") is False and (r.get("cases"), r.get("seed")) == (args.cases, args.seed)]
+    for name in names:
         for tree in TREES:
-            row = measure(name, CONDITIONS[name], tree, args.cases, args.seed, out / f"{i}" / tree)
+            if any(r["condition"] == name and r["tree"] == tree for r in rows):
+                continue
+            cell = out / f"{list(CONDITIONS).index(name)}" / tree
+            shutil.rmtree(cell, ignore_errors=True)  # a cell cut short is measured again from its start
+            row = measure(name, CONDITIONS[name], tree, args.cases, args.seed, cell)
+            if row["interrupted"]:
+                raise SystemExit(f"interrupted during {name} / {tree}; run the same command to go on")
             rows.append(row)
             print(f"{name} / {tree}: {row['successes']}/{row['attempts']} successes, {row['faults']} fault(s), "
                   f"{len(row['violations'])} limit violation(s), {len(row['bad_dumps'])} bad dump(s), "
                   f"{row['wall_s']} s", flush=True)
-            (out / "faults.json").write_text(json.dumps(rows, indent=1))
+            results.write_text(json.dumps(rows, indent=1))
+    rows.sort(key=lambda r: (list(CONDITIONS).index(r["condition"]), TREES.index(r["tree"])))
     (out / "faults.md").write_text(markdown(rows, args.cases, args.seed))
     print(markdown(rows, args.cases, args.seed))
 
