@@ -80,9 +80,8 @@ def _describe_param(info: Any) -> str:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     library = _library(args.files)
+    library.check_builds()
     names = library.names()
-    for name in names:
-        library.build(name)
     shown = ", ".join(names[:40]) + (f", … and {len(names) - 40} more" if len(names) > 40 else "")
     print(f"ok: {len(names)} trees valid ({shown})")
     return 0

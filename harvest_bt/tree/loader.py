@@ -51,9 +51,11 @@ from .sources import TreeDef, TreeSources, collect_trees, default_tree_paths, ex
 class TreeLibrary:
     """The named trees of a set of YAML files, validated; builds fresh py_trees trees by name."""
 
-    def __init__(self, trees: dict[str, TreeDef], registry: Registry) -> None:
+    def __init__(self, trees: dict[str, TreeDef], registry: Registry,
+                 plans: dict[str, Plan] | None = None) -> None:
         self._trees = trees
         self.registry = registry
+        self._plans = plans or {}  # each tree planned without overrides, as load() validated it
 
     @classmethod
     def load(cls, paths: Sequence[Path | str] | None = None, registry: Registry | None = None) -> TreeLibrary:
@@ -67,11 +69,10 @@ class TreeLibrary:
         files = expand_paths(default_tree_paths() if paths is None else paths, errors)
         trees = collect_trees(files, TreeSources(errors), errors)
         planner = Planner(trees, registry, errors)
-        for tree in trees.values():
-            planner.plan(tree, {})
+        plans = {name: planner.plan(tree, {}) for name, tree in trees.items()}
         if errors:
             raise TreeLoadError(tidy(errors))
-        return cls(trees, registry)
+        return cls(trees, registry, {name: plan for name, plan in plans.items() if plan is not None})
 
     def names(self) -> list[str]:
         """The tree names, sorted."""
@@ -104,11 +105,52 @@ class TreeLibrary:
             raise TreeLoadError(tidy(errors))
         return node
 
+    def check_builds(self) -> None:
+        """Run every node constructor that :meth:`build` would run for any tree without overrides.
+
+        What ``harvest-bt validate`` checks beyond loading. A constructor's outcome depends only on
+        its type, resolved parameters and children's names, so each distinct such node is
+        constructed once (children stand in as named placeholders) and a fault is reported at every
+        node that has it: a library of thousands of trees sharing subtrees validates in seconds.
+        Raises :class:`TreeLoadError` listing every node whose constructor raises.
+        """
+        errors: list[TreeError] = []
+        outcomes: dict[tuple[str, str, tuple[str, ...]], str | None] = {}
+        stack = [self._plans[name] for name in reversed(self.names()) if name in self._plans]
+        while stack:
+            plan = stack.pop()
+            stack.extend(reversed(plan.children))
+            if plan.spec is None:  # a Subtree node: a PassThrough, nothing to check
+                continue
+            names = tuple(child.name for child in plan.children)
+            key = (plan.meta.type_name, repr(plan.meta.params), names)
+            if key not in outcomes:
+                outcomes[key] = _constructor_fault(plan, names)
+            if outcomes[key] is not None:
+                meta = plan.meta
+                errors.append(TreeError(meta.file, meta.line, meta.col, meta.path, outcomes[key]))
+        if errors:
+            raise TreeLoadError(tidy(errors))
+
     def _tree(self, name: str) -> TreeDef:
         tree = self._trees.get(name)
         if tree is None:
             raise TreeLoadError([TreeError("", 0, 0, "", f"unknown tree {name!r}{did_you_mean(name, self._trees)}")])
         return tree
+
+
+def _constructor_fault(plan: Plan, child_names: tuple[str, ...]) -> str | None:
+    """The message of the node's constructor fault, built with placeholder children (None: it builds)."""
+    children = [py_trees.behaviours.Dummy(name=name) for name in child_names]
+    try:
+        plan.spec.build(plan.name, copy.deepcopy(plan.meta.params), children)
+    except Exception as exc:  # noqa: BLE001 (any leaf constructor fault is reported at its node)
+        return _cannot_build(plan.meta.type_name, exc)
+    return None
+
+
+def _cannot_build(type_name: str, exc: Exception) -> str:
+    return f"cannot build {type_name}: {exc}"
 
 
 def _materialise(plan: Plan, errors: list[TreeError]) -> py_trees.behaviour.Behaviour | None:
@@ -123,7 +165,7 @@ def _materialise(plan: Plan, errors: list[TreeError]) -> py_trees.behaviour.Beha
         else:
             node = plan.spec.build(plan.name, copy.deepcopy(meta.params), children)
     except Exception as exc:  # noqa: BLE001 (any leaf constructor fault is reported at its node)
-        errors.append(TreeError(meta.file, meta.line, meta.col, meta.path, f"cannot build {meta.type_name}: {exc}"))
+        errors.append(TreeError(meta.file, meta.line, meta.col, meta.path, _cannot_build(meta.type_name, exc)))
         return None
     node.hbt = meta
     return node

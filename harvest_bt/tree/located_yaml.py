@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import yaml
 
@@ -35,9 +35,9 @@ MAX_DEPTH = 200
 MAX_VALUES = 1_000_000
 
 
-@dataclass(frozen=True)
-class Mark:
-    """A position in a YAML file; ``line``/``col`` are 1-based."""
+class Mark(NamedTuple):
+    """A position in a YAML file; ``line``/``col`` are 1-based (a tuple: a large file makes
+    hundreds of thousands, and a tuple is made several times faster than a frozen dataclass)."""
 
     file: str
     line: int
@@ -186,8 +186,9 @@ class _Converter:
 
     def convert(self, node: yaml.Node) -> Any:
         if isinstance(node, yaml.ScalarNode):
-            try:
-                return self.loader.construct_object(node)
+            try:  # the tag's constructor itself: construct_object's bookkeeping is for collections
+                construct = self.loader.yaml_constructors.get(node.tag)
+                return construct(self.loader, node) if construct else self.loader.construct_object(node)
             except yaml.MarkedYAMLError as exc:
                 self.errors.append(_yaml_error(exc, self.file))
                 return None

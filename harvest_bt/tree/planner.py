@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import copy
 import typing
-from collections import Counter
 from dataclasses import dataclass
 from typing import Any
 
@@ -259,14 +258,14 @@ class Planner:
             if not count_ok:
                 self._error(settings.key_marks.get("children", header.mark), path,
                             f"{type_name} takes {_count_phrase(spec.min_children, spec.max_children)}, got {len(raws)}")
-        plans, names, seen = [], [], Counter[str]()
+        plans, names, seen = [], [], dict[str, int]()  # a dict: a Counter is slow to make, once per composite
         for raw, mark in raws:
             child = self._header(raw, mark, path)
             if child is None:
                 continue
             name = self._name(child, scope)
             names.append(name)
-            seen[name] += 1
+            seen[name] = seen.get(name, 0) + 1
             suffix = f"#{seen[name]}" if seen[name] > 1 else ""
             plan = self._node(child, f"{path}/{name}{suffix}", path, scope)
             if plan is not None:

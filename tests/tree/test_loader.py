@@ -166,6 +166,33 @@ def test_leaf_constructor_failure_is_a_located_error_at_build(registry: Registry
     ]
 
 
+def test_check_builds_reports_every_faulty_node_of_every_tree(registry: Registry, tmp_path: Path) -> None:
+    """validate's constructor check: each distinct node built once, its fault reported wherever it is."""
+    file = write(tmp_path / "boom.yaml",
+                 "trees:\n  t:\n    root:\n      Sequence:\n        memory: true\n"
+                 "        children: [Detect, Boom, Subtree: {tree: u}]\n"
+                 "  u:\n    root: {Sequence: {memory: false, children: [Boom]}}\n")
+    library = TreeLibrary.load([file], registry)
+    with pytest.raises(TreeLoadError) as info:
+        library.check_builds()
+    assert [str(e) for e in info.value.errors] == [
+        f"{file}:6:28: t/Sequence/Boom: cannot build Boom: no camera configured",
+        f"{file}:8:49: u/Sequence/Boom: cannot build Boom: no camera configured",  # once, reached twice
+    ]
+    fine = write(tmp_path / "fine.yaml", "trees:\n  t:\n    root: {Sequence: {memory: true, children: [Detect]}}\n")
+    TreeLibrary.load([fine], registry).check_builds()
+
+
+def test_check_builds_passes_the_children_names_a_constructor_reads(tmp_path: Path) -> None:
+    """Parallel's success_on_selected looks its selected children up by name at construction."""
+    file = write(tmp_path / "par.yaml",
+                 "trees:\n  t:\n    root:\n      Parallel:\n        policy: success_on_selected\n"
+                 "        selected: [B]\n        children: [Detect: {name: A}, MoveHome: {name: B}]\n")
+    library = TreeLibrary.load([file])
+    library.check_builds()
+    library.build("t")
+
+
 def test_parameter_types_are_checked_and_converted(registry: Registry, tmp_path: Path) -> None:
     good = write(tmp_path / "good.yaml",
                  "trees:\n  t:\n    root: {Shaped: {offset: [1, 2.5], gain: 2, mode: null, table: {a: [1]}}}\n")
