@@ -8,7 +8,10 @@ mapping (each entry off when absent):
   starts when Schedule tells the referee, so the policy wrapper learns of it there);
 - ``arm_raises_at``: the arm adapter raises at its N-th joint command (once), as a real adapter does
   when its connection drops mid-motion;
-- ``camera_stops_after``: the camera delivers N frames, then none (unplugged).
+- ``camera_stops_after``: the camera delivers N frames, then none (unplugged);
+- ``process_exits_at`` with ``exit_marker`` (a file): the whole process ends (``os._exit``) at the
+  arm's N-th joint command, unless the marker exists, which it writes first: a worker killed
+  mid-episode once (``eval --workers``), whose episode then runs through on another worker.
 
 The sensor faults the sim has already (``lost_frame_rate``, the ground-truth detector's
 ``dropout``, the camera's ``edge_holes``) are ordinary sim config entries.
@@ -16,6 +19,8 @@ The sensor faults the sim has already (``lost_frame_rate``, the ground-truth det
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -30,6 +35,8 @@ FAULTS = Section({
     "policy_nan": value(bool, description="a NaN chunk at the second query of every attempt"),
     "arm_raises_at": value(int, 1, description="the joint command at which the arm adapter raises (once)"),
     "camera_stops_after": value(int, 0, description="frames delivered before the camera stops"),
+    "process_exits_at": value(int, 1, description="the joint command at which the process exits (once per marker)"),
+    "exit_marker": value(str, description="the file that says the process has exited once already"),
 })
 #: the sim profile's config plus ``faults``
 CONFIG_SPEC = Section({**sim_profile.CONFIG_SPEC.fields, "faults": FAULTS})
@@ -85,6 +92,24 @@ class ArmThatRaises:
         return getattr(self.inner, name)
 
 
+class ArmThatEndsItsProcess:
+    """An arm adapter whose process exits at its ``at``-th joint command, unless ``marker`` exists
+    (written just before: the process dies once)."""
+
+    def __init__(self, inner: Any, at: int, marker: str) -> None:
+        self.inner, self.at, self.marker, self.commands = inner, int(at), Path(marker), 0
+
+    def command_joint_positions(self, q: np.ndarray) -> None:
+        self.commands += 1
+        if self.commands == self.at and not self.marker.exists():
+            self.marker.write_text(f"process {os.getpid()} exited at joint command {self.at}\n")
+            os._exit(70)
+        self.inner.command_joint_positions(q)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
+
+
 class CameraThatStops:
     """A camera that delivers ``after`` frames, then none."""
 
@@ -106,6 +131,11 @@ def inject(drivers: Drivers, faults: dict[str, Any]) -> Drivers:
         drivers.referee = AttemptSignal(drivers.referee, drivers.policy)
     if faults.get("arm_raises_at") is not None:
         drivers.arm = ArmThatRaises(drivers.arm, faults["arm_raises_at"])
+        drivers.motion.arm = drivers.arm
+    if faults.get("process_exits_at") is not None:
+        if not faults.get("exit_marker"):
+            raise ValueError("faults profile: process_exits_at needs exit_marker (a file path)")
+        drivers.arm = ArmThatEndsItsProcess(drivers.arm, faults["process_exits_at"], faults["exit_marker"])
         drivers.motion.arm = drivers.arm
     if faults.get("camera_stops_after") is not None:
         drivers.camera = CameraThatStops(drivers.camera, faults["camera_stops_after"])

@@ -331,10 +331,27 @@ def cmd_export_policy(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_worker_options(p: argparse.ArgumentParser, what: str) -> None:
+    """``--workers N`` and ``--address ADDR``: the command's {what} as Ray tasks."""
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help=f"run the {what} on N Ray workers (default 1: in this process, without Ray; with "
+                        "--address: all the cluster's CPUs)")
+    p.add_argument("--address", default=None, metavar="HOST:PORT",
+                   help="an existing Ray cluster's head (also RAY_ADDRESS with --workers > 1); 'auto': the local one")
+
+
+def worker_count(args: argparse.Namespace) -> int | None:
+    """``--workers`` checked: None (all of a cluster's CPUs) only with ``--address``."""
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be ≥ 1, got {args.workers}")
+    return args.workers if args.workers is not None or args.address else 1
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     from harvest_bt.detection.checkpoints import DetectorCheckpointError
     from harvest_bt.drivers.profiles import load_profile
     from harvest_bt.learning.evaluation.evaluate import evaluate, parse_layouts, parse_methods, parse_seeds
+    from harvest_bt.learning.workers import WorkersError
 
     try:
         methods = parse_methods(args.methods)
@@ -344,8 +361,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
             profile = profile.with_config({"detector": detector_edit(args.detector, profile)})
         report = evaluate(methods, Path(args.out), cases=args.cases, seed=seeds[0] if len(seeds) == 1 else seeds,
                           tree=args.tree, progress=True, trees=args.trees, layouts=parse_layouts(args.layouts),
-                          queries=args.queries, profile=profile)
-    except (FileNotFoundError, ValueError, DetectorCheckpointError) as err:
+                          queries=args.queries, profile=profile, workers=worker_count(args), address=args.address)
+    except (FileNotFoundError, ValueError, DetectorCheckpointError, WorkersError) as err:
         raise UsageError(str(err)) from err
     print(report.format())
     return 130 if report.interrupted else (0 if report.complete else EXIT_FAULT)
@@ -526,6 +543,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--queries", action="store_true",
                    help="also log every policy query beside the scripted demonstrator's chunk from the same state "
                         "(METHOD/queries.jsonl) and each method's lateral gain (eval.json)")
+    add_worker_options(p, "episodes")
     p.set_defaults(func=cmd_eval)
     add_detector_commands(sub)
     return parser

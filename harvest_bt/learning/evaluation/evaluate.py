@@ -55,6 +55,7 @@ from harvest_bt.method.params import EXECUTION
 from harvest_bt.metrics import summarise
 from harvest_bt.outputs import write_atomic
 
+from .episodes import DEMONSTRATOR, EpisodeJob, EpisodeResult, PolicyCache, jsonable, policy_config, run_episode
 from .tables import seed_text, table1_markdown, write_tables
 
 log = logging.getLogger("harvest_bt.evaluate")
@@ -66,7 +67,6 @@ EVAL_LAYOUTS = ("sparse", "moderate", "dense", "clustered")
 OCCLUSION_LAYOUTS = tuple(sim_layouts.OCCLUSION_LAYOUTS)
 #: the layout sets ``--layouts`` names
 LAYOUT_SETS = {"protocol": EVAL_LAYOUTS, "occlusion": OCCLUSION_LAYOUTS}
-DEMONSTRATOR = "demonstrator"
 
 
 @dataclass
@@ -193,13 +193,6 @@ def parse_layouts(text: str) -> tuple[str, ...]:
     return names
 
 
-def policy_config(spec: str | os.PathLike | None) -> dict[str, Any]:
-    """A method's policy spec as the sim profile's ``policy`` config."""
-    if spec is None or str(spec) == DEMONSTRATOR:
-        return {"type": DEMONSTRATOR}
-    return {"type": "act", "checkpoint": str(spec)}
-
-
 def parse_methods(text: str) -> dict[str, str | None]:
     """``hp-act=runs/train-hp-act,act-rgb=PATH,demonstrator`` → ``{name: spec}`` (the CLI's ``--methods``).
 
@@ -225,21 +218,6 @@ def parse_methods(text: str) -> dict[str, str | None]:
     return methods
 
 
-def one_line(exc: BaseException) -> str:
-    """``Type: first line of the message``, at most 240 characters; a node fault names its leaf."""
-    inner, path = getattr(exc, "error", None), getattr(exc, "path", None)
-    if isinstance(inner, BaseException) and isinstance(path, str):  # NodeExecutionError: the leaf, then the cause
-        return one_line_text(f"node {path.rsplit('/', 1)[-1]} ({getattr(exc, 'phase', '?')}): {one_line(inner)}")
-    text = str(exc).strip().splitlines()
-    msg = f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
-    return one_line_text(msg)
-
-
-def one_line_text(msg: str, limit: int = 240) -> str:
-    msg = " ".join(msg.split())
-    return msg if len(msg) <= limit else msg[:limit - 3] + "..."
-
-
 # --------------------------------------------------------------------------------------------------
 # running
 
@@ -249,16 +227,12 @@ def _safe_dirname(name: str) -> str:
     return keep or "method"
 
 
-def _jsonable(value: Any) -> Any:
-    return json.loads(json.dumps(value, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
-
-
 def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, seed: int | Sequence[int] = 0,
              tree: str = "harvest",
              progress: bool = True, profile: str | Path | Profile = "sim", max_rounds: int = 4, dumps: bool = False,
              trees: list[str] | None = None, params: dict[str, Any] | None = None,
              max_ticks: int = 200_000, layouts: Sequence[str] = EVAL_LAYOUTS, queries: bool = False,
-             keep_going: bool = False) -> EvalReport:
+             keep_going: bool = False, workers: int | None = 1, address: str | None = None) -> EvalReport:
     """Evaluate each method on ``cases`` attempts over the preset layouts; write the tables (see the module doc).
 
     ``methods``: name → ``None``/``"demonstrator"`` (scripted demonstrator) or an ACT checkpoint path.
@@ -274,12 +248,16 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     its lateral gain in ``eval.json``. ``keep_going``: a fault in a run (a driver or the policy that
     raised) ends only its episode, which records it (``episodes.jsonl``: ``fault``), and the method
     goes on; by default it fails the method (measuring faults is what ``keep_going`` is for).
+    ``workers`` > 1 or an ``address`` runs the episodes as Ray tasks (:mod:`.parallel`): ``workers``
+    local CPUs, or the cluster at ``address`` (with ``workers`` > 1 and no address, ``RAY_ADDRESS``
+    if set), ``workers`` None there meaning all its CPUs. The same records in the same order as
+    ``workers=1``, which runs the episodes here, one after another, without importing Ray.
     """
     from tqdm import tqdm
 
     from harvest_bt.session import Session
 
-    from .query_log import ComparedPolicy, lateral_gain, turn_taken
+    from .query_log import lateral_gain, turn_taken
 
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
@@ -298,6 +276,11 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     dirs = {name: _safe_dirname(name) for name in methods}
     if len(set(dirs.values())) != len(dirs):
         raise ValueError(f"method names collide as folder names: {sorted(methods)}")
+    parallel = address is not None or (workers or 1) > 1
+    if parallel:
+        from harvest_bt.learning.workers import WorkerPool, import_ray
+
+        import_ray(workers)  # "needs Ray" before anything else happens
     session = Session.create(tree, profile, trees=trees or (), params=params)  # bad input fails here, before any run
     base_profile = session.profile
     if "layout" not in base_profile.config or "policy" not in base_profile.config:
@@ -311,8 +294,8 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     results = {name: MethodResult(name=name, spec=None if spec is None else str(spec)) for name, spec in methods.items()}
     out_dir.mkdir(parents=True, exist_ok=True)
     settings = {"cases": cases, "seed": seed_value, "tree": tree, "profile": base_profile.name,
-                "detector": _jsonable(base_profile.config.get("detector")),
-                "max_rounds": max_rounds, "layouts": list(layouts), "overrides": _jsonable(overrides),
+                "detector": jsonable(base_profile.config.get("detector")),
+                "max_rounds": max_rounds, "layouts": list(layouts), "overrides": jsonable(overrides),
                 "methods": {n: results[n].spec for n in methods}}
     executed = int(session.params.get("k", EXECUTION.k))
     query_records: dict[str, list[dict[str, Any]]] = {name: [] for name in methods}
@@ -332,6 +315,9 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
         report.files["eval_json"] = out_dir / "eval.json"
         write_atomic(report.files["eval_json"], json.dumps(state, indent=1, ensure_ascii=False))
 
+    pool = WorkerPool(workers, address).__enter__() if parallel else None  # an unreachable cluster: here, before any file
+    if pool is not None:
+        log.info("eval: %d Ray worker(s)%s", pool.slots, f" on {pool.address}" if pool.address else "")
     for name in methods:  # fresh logs: an evaluation folder is one evaluation
         mdir = out_dir / dirs[name]
         mdir.mkdir(parents=True, exist_ok=True)
@@ -345,105 +331,96 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
     bar = tqdm(total=len(methods) * cases, unit="case", dynamic_ncols=True, desc="eval",
                disable=None if progress else True)  # None: no bar off a terminal; the lines still print
     say = bar.write if progress else (lambda s: None)
+
+    def make_job(name: str, index: int, max_attempts: int) -> EpisodeJob:
+        ep = plan[index]
+        variant = f"~{ep['variant']}" if ep["variant"] else ""
+        run_dir = out_dir / dirs[name] / "runs" / f"{ep['round']}-{ep['layout']}{variant}" if dumps else None
+        return EpisodeJob(method=name, spec=results[name].spec, index=index, ep=ep, max_attempts=max_attempts,
+                          run_dir=run_dir, max_ticks=max_ticks, keep_going=keep_going, queries=queries,
+                          executed=executed)
+
+    def accept(result: EpisodeResult, streamed: bool = False) -> bool:
+        """Take an episode's result in plan order (``streamed``: its attempts were written and
+        counted as they ended); False once the method is done (its cases reached, or it failed)."""
+        name = result.job.method
+        m, mdir = results[name], out_dir / dirs[name]
+        had = len(m.attempts) - (len(result.attempts) if streamed else 0)
+        _cut_to_cases(result, cases - had)
+        m.policy_name = m.policy_name or result.policy_name
+        if not streamed:
+            with open(mdir / "attempts.jsonl", "a") as fh:
+                fh.writelines(json.dumps(row, ensure_ascii=False) + "\n" for row in result.attempts)
+            m.attempts.extend(result.attempts)
+            bar.update(len(result.attempts))
+        if result.queries:
+            with open(mdir / "queries.jsonl", "a") as fh:
+                fh.writelines(json.dumps(q, ensure_ascii=False) + "\n" for q in result.queries)
+            query_records[name].extend(result.queries)
+        m.episodes.append(result.record())
+        with open(mdir / "episodes.jsonl", "a") as fh:
+            fh.write(json.dumps(m.episodes[-1], ensure_ascii=False) + "\n")
+        s = m.summary
+        say(f"{name}: {result.job.ep['layout']} (round {result.job.ep['round']}): {len(result.attempts)} "
+            f"attempt(s) this episode; {s['attempts']}/{cases} attempts, {s['successes']} successes"
+            + (f"; FAILED: {result.error}" if result.error else ""))
+        m.error = result.error
+        write_all(current=name)
+        return m.error is None and len(m.attempts) < cases
+
+    def stream(row: dict[str, Any]) -> None:
+        """An attempt of the episode running in this process, written as it ends."""
+        name = row["method"]
+        results[name].attempts.append(row)
+        with open(out_dir / dirs[name] / "attempts.jsonl", "a") as fh:
+            fh.write(json.dumps(row, ensure_ascii=False) + "\n")
+        bar.update(1)
+
+    def finish(name: str, wall_s: float) -> None:
+        m = results[name]
+        m.wall_s = wall_s
+        if not m.failed and len(m.attempts) < cases:
+            say(f"{name}: only {len(m.attempts)} of {cases} cases in {max_rounds} round(s) over the layouts")
+        bar.update(max(0, cases - min(cases, len(m.attempts))))  # the bar counts a method's cases as done
+
     try:
-        for name, spec in methods.items():
-            m = results[name]
-            mdir = out_dir / dirs[name]
-            t_method = time.perf_counter()
-            cached_policy = None
-            pconfig = policy_config(spec)
-            try:
-                if pconfig["type"] != DEMONSTRATOR:  # load the checkpoint once; every episode reuses it
-                    cached_policy = session.make_policy(pconfig, seeds[0])
-                    m.policy_name = getattr(cached_policy, "name", type(cached_policy).__name__)
-                    if queries:
-                        reference = session.make_policy({"type": DEMONSTRATOR}, seeds[0])
-                        cached_policy = ComparedPolicy(cached_policy, reference, executed=executed)
-            except Exception as exc:  # a checkpoint that does not load: this method fails, the others run
-                m.error = f"policy does not load: {one_line(exc)}"
-                say(f"{name}: failed: {m.error}")
-                bar.update(cases)
-                write_all()
-                continue
-            for episode_index, ep in enumerate(plan):
-                needed = cases - len(m.attempts)
-                if needed <= 0:
-                    break
-                t_ep = time.perf_counter()
-                meta = {"method": name, "layout": ep["layout"], "variant": ep["variant"], "round": ep["round"],
-                        "episode": episode_index, "noise_seed": ep["noise_seed"]}
-                before = len(m.attempts)
+        if not parallel:
+            for name in methods:
+                policies = PolicyCache()  # this method's checkpoint, loaded once, dropped before the next
+                started = time.perf_counter()
+                for index in range(len(plan)):
+                    result = run_episode(session, make_job(name, index, cases - len(results[name].attempts)),
+                                         policies, seeds[0], on_attempt=stream)
+                    if not accept(result, streamed=True):
+                        break
+                finish(name, time.perf_counter() - started)
+        else:
+            from .parallel import run_on_workers
 
-                def on_attempt(record: dict[str, Any], meta=meta, mdir=mdir, m=m, name=name,
-                               policy=cached_policy) -> None:
-                    row = _jsonable(dict(record, **meta))
-                    m.attempts.append(row)
-                    with open(mdir / "attempts.jsonl", "a") as fh:
-                        fh.write(json.dumps(row, ensure_ascii=False) + "\n")
-                    if isinstance(policy, ComparedPolicy):
-                        ids = {**meta, "attempt": row.get("attempt"), "fruit_id": row.get("fruit_id"),
-                               "success": row.get("success")}
-                        taken = [dict(ids, query=i, **q) for i, q in enumerate(policy.take())]
-                        query_records[name].extend(taken)
-                        with open(mdir / "queries.jsonl", "a") as fh:
-                            fh.writelines(json.dumps(_jsonable(q), ensure_ascii=False) + "\n" for q in taken)
-                    bar.update(1)
-
-                drivers = None
-                end_reason, error, fault = None, None, None
-                try:
-                    episode_session = session.with_config({"layout": ep["layout"], "layout_variant": ep["variant"],
-                                                           "policy": {"type": DEMONSTRATOR}})
-                    if cached_policy is not None:
-                        cached_policy.reset()
-                        if isinstance(cached_policy, ComparedPolicy):
-                            cached_policy.take()  # nothing of an episode that crashed mid-attempt
-                    # a checkpoint's policy, loaded once, drives every episode; else the profile's demonstrator
-                    drivers = episode_session.open_drivers(seed=ep["noise_seed"], policy=cached_policy)
-                    m.policy_name = m.policy_name or getattr(drivers.policy, "name", type(drivers.policy).__name__)
-                    variant = f"~{ep['variant']}" if ep["variant"] else ""
-                    run_dir = mdir / "runs" / f"{ep['round']}-{ep['layout']}{variant}" if dumps else None
-                    run = episode_session.run(drivers, out_dir=run_dir, max_ticks=max_ticks, on_attempt=on_attempt,
-                                              max_attempts=needed)
-                    # attempts recorded at the last tick may not have reached on_attempt: take them from the report
-                    for record in run.attempts[len(m.attempts) - before:]:
-                        on_attempt(record)
-                    end_reason = run.end_reason
-                    if run.error is not None:
-                        fault = f"fault on {ep['layout']} (round {ep['round']}): {one_line(run.error)}"
-                        if not keep_going:
-                            error = fault
-                except Exception as exc:  # the policy (or a driver) raised: the method fails, the others run
-                    error = f"crash on {ep['layout']} (round {ep['round']}): {one_line(exc)}"
-                    log.debug("method %s crashed", name, exc_info=True)
-                finally:
-                    if drivers is not None:
-                        drivers.close()
-                got = m.attempts[before:]
-                episode = dict(meta, attempts=len(got), successes=sum(1 for a in got if a["success"]),
-                               end_reason=end_reason, error=error, wall_s=round(time.perf_counter() - t_ep, 2),
-                               **({"fault": fault} if fault else {}))
-                m.episodes.append(episode)
-                with open(mdir / "episodes.jsonl", "a") as fh:
-                    fh.write(json.dumps(episode, ensure_ascii=False) + "\n")
-                m.wall_s = time.perf_counter() - t_method
-                s = m.summary
-                say(f"{name}: {ep['layout']} (round {ep['round']}): {len(got)} attempt(s) this episode; "
-                    f"{s['attempts']}/{cases} attempts, {s['successes']} successes"
-                    + (f"; FAILED: {error}" if error else ""))
-                if error is not None:
-                    m.error = error
-                    write_all(current=name)
-                    break
-                write_all(current=name)
-            m.wall_s = time.perf_counter() - t_method
-            if not m.failed and len(m.attempts) < cases:
-                say(f"{name}: only {len(m.attempts)} of {cases} cases in {max_rounds} round(s) over the layouts")
-            bar.update(max(0, cases - min(cases, len(m.attempts))))  # the bar counts a method's cases as done
+            run_on_workers(pool, session, list(methods), len(plan), cases, seeds[0], make_job, accept, finish)
     except KeyboardInterrupt:
         report.interrupted = True
         say("interrupted: writing what was done")
     finally:
         bar.close()
+        if pool is not None:
+            pool.__exit__(None, None, None)
         write_all()
     return report
+
+
+def _cut_to_cases(result: EpisodeResult, needed: int) -> None:
+    """Keep the first ``needed`` attempts of an episode that reached the evaluation's cases.
+
+    An episode run for more attempts than the method still needs (on a worker, dispatched before
+    the episodes ahead of it had returned) has the same first ``needed`` attempts as one run for
+    exactly ``needed``: the attempt budget acts only before an attempt starts. What it did after
+    them is dropped, a fault included, and on either path such an episode ends "cases reached", so
+    both write the same records (docs/design.md §13)."""
+    if len(result.attempts) < needed or needed <= 0:
+        return
+    del result.attempts[needed:]
+    kept = {row.get("attempt") for row in result.attempts}
+    result.queries[:] = [q for q in result.queries if q.get("attempt") in kept]
+    result.end_reason = "cases reached"
+    result.error = result.fault = None
