@@ -7,7 +7,8 @@ the sim's ground-truth detector (its dropout is one of the faults) and the fault
 For every run the dumps are checked: no joint-limit or velocity violation in ``trace.npz``
 (:func:`harvest_bt.trace.check_limits`), and ``ticks.jsonl``, ``attempts.json``, ``summary.json``
 and ``trace.npz`` all present and readable. Writes ``faults.md`` and ``faults.json`` into ``--out``;
-run the same command again after a stop and the cells already measured are kept.
+run the same command again after a stop and the cells already measured (same cases, seed and
+condition settings) are kept.
 
     python benchmarks/faults.py [--cases 25] [--seed 0] [--out runs/faults] [--conditions NAME,...]
 """
@@ -40,7 +41,7 @@ CONDITIONS: dict[str, dict[str, Any]] = {
     "depth holes doubled": {"camera": {"edge_holes": 4}},
     "policy NaN once per attempt": {"faults": {"policy_nan": True}},
     "arm raises mid-motion": {"faults": {"arm_raises_at": 400}},
-    "camera stops delivering": {"faults": {"camera_stops_after": 40}},
+    "camera stops delivering": {"faults": {"camera_stops_after": 6}},  # mid-episode: ~2 frames an attempt
 }
 DUMPS = ("ticks.jsonl", "attempts.json", "summary.json", "trace.npz")
 
@@ -152,14 +153,15 @@ def main() -> None:
             if r.get("interrupted") is False and (r.get("cases"), r.get("seed")) == (args.cases, args.seed)]
     for name in names:
         for tree in TREES:
-            if any(r["condition"] == name and r["tree"] == tree for r in rows):
-                continue
+            if any(r["condition"] == name and r["tree"] == tree and r.get("config") == CONDITIONS[name] for r in rows):
+                continue  # measured with this condition's settings already
+            rows = [r for r in rows if not (r["condition"] == name and r["tree"] == tree)]
             cell = out / f"{list(CONDITIONS).index(name)}" / tree
             shutil.rmtree(cell, ignore_errors=True)  # a cell cut short is measured again from its start
             row = measure(name, CONDITIONS[name], tree, args.cases, args.seed, cell)
             if row["interrupted"]:
                 raise SystemExit(f"interrupted during {name} / {tree}; run the same command to go on")
-            rows.append(row)
+            rows.append(dict(row, config=CONDITIONS[name]))
             print(f"{name} / {tree}: {row['successes']}/{row['attempts']} successes, {row['faults']} fault(s), "
                   f"{len(row['violations'])} limit violation(s), {len(row['bad_dumps'])} bad dump(s), "
                   f"{row['wall_s']} s", flush=True)

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Set up harvest-bt: system packages (Debian), then a Python >= 3.12 virtual environment at .venv
-# with the project installed editable and its test dependencies. Safe to run again: an up-to-date
-# environment is only re-pointed at this checkout. HARVEST_BT_VENV puts the environment elsewhere
-# (e.g. a cache keyed by pyproject.toml) and links .venv to it.
+# with the project installed editable, its test dependencies and Ray (eval/collect --workers).
+# Safe to run again: an up-to-date environment is only re-pointed at this checkout. HARVEST_BT_VENV
+# puts the environment elsewhere (e.g. a cache keyed by pyproject.toml) and links .venv to it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -48,7 +48,7 @@ if [ ! -x "$venv/bin/python" ] || [ "$(cat "$venv/.harvest-bt-stamp" 2>/dev/null
   [ -x "$venv/bin/python" ] || $py -m venv "$venv"
   echo "setup: installing harvest-bt and its dependencies into $venv (torch and LeRobot: a few GB, minutes)" >&2
   "$venv/bin/python" -m pip install -q --upgrade pip
-  "$venv/bin/python" -m pip install -q -e '.[test]'
+  "$venv/bin/python" -m pip install -q -e '.[test,ray]'
   echo "$stamp" > "$venv/.harvest-bt-stamp"
 else
   "$venv/bin/python" -m pip install -q --no-deps -e . 2>/dev/null  # point the editable install at this checkout

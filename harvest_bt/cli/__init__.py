@@ -249,8 +249,11 @@ def cmd_collect(args: argparse.Namespace) -> int:
     from harvest_bt.detection.checkpoints import DetectorCheckpointError
     from harvest_bt.learning.collection.collect import collect
 
+    from harvest_bt.learning.workers import WorkersError
+
     options = {"overwrite": args.overwrite, "masks": not args.no_masks, "profile": args.profile,
-               "layouts": args.layouts, "attempts": args.attempts}
+               "layouts": args.layouts, "attempts": args.attempts, "workers": worker_count(args),
+               "address": args.address}
     if args.image_shape:
         options["image_shape"] = tuple(args.image_shape)
     if args.learner:
@@ -275,7 +278,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
     try:
         report = collect(Path(args.out), args.episodes, seed=args.seed, resume=not args.no_resume,
                          progress=True, **options)
-    except (FileExistsError, FileNotFoundError, ValueError, DetectorCheckpointError) as err:  # ProfileError: a ValueError
+    except (FileExistsError, FileNotFoundError, ValueError, DetectorCheckpointError, WorkersError) as err:  # ProfileError: a ValueError
         raise UsageError(str(err)) from err
     print(report.format())
     return 130 if report.interrupted else (0 if report.complete else EXIT_FAULT)
@@ -483,6 +486,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--handover", metavar="FIRST:LAST",
                    help="with --learner or --offset: the executed action at which the demonstrator takes over, "
                         "drawn per try and attempt (default 12:72 with --learner, 1 to 6 s at 12 Hz; 20:52 with --offset)")
+    add_worker_options(p, "tries")
     p.set_defaults(func=cmd_collect)
 
     p = sub.add_parser("merge-datasets", help="merge collected datasets into one (LeRobot's aggregate_datasets)")

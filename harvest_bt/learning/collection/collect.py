@@ -118,6 +118,8 @@ OPTIONS = {
                                           # the offset demonstrator aims at until the handover (:mod:`.handover`)
     "handover": None,                     # (first, last) executed action at which the demonstrator takes over;
                                           # default DEFAULT_HANDOVER (learner), DEFAULT_OFFSET_HANDOVER (offset)
+    "workers": 1,                         # > 1: the tries as Ray tasks (:mod:`.parallel`); the same dataset
+    "address": None,                      # an existing Ray cluster (its CPUs, or ``workers`` of them)
 }
 
 
@@ -312,6 +314,9 @@ def _settings(seed: int, options: dict[str, Any]) -> dict[str, Any]:
     if len(shape) != 2 or min(shape) <= 0:
         raise ValueError(f"image_shape must be (height, width), got {settings['image_shape']!r}")
     settings["image_shape"] = shape
+    workers = settings["workers"]
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ValueError(f"workers must be an integer ≥ 1, got {workers!r}")
     if int(settings["checkpoint_every"]) < 1:
         raise ValueError("checkpoint_every must be ≥ 1")
     attempts = settings["attempts"]
@@ -423,8 +428,11 @@ def collect(out_dir: Path, episodes: int, seed: int = 0, resume: bool = True, pr
     existing dataset is an error (``overwrite=True`` deletes it first). ``progress`` prints one line
     per try (kept or dropped and why) and, on a terminal, a tqdm bar with the kept/dropped counts. ``options``: see :data:`OPTIONS` (``image_shape``, ``use_videos``,
     ``repo_id``, ``tree``, ``profile``, ``config``, ``params``, ``trees``, ``max_tries``,
-    ``checkpoint_every``, ``max_ticks``, ``overwrite``, ``learner``, ``offset``, ``handover``). Ctrl-C/SIGTERM stop after finalizing the
-    dataset (the episode in progress is lost) and return with ``interrupted=True``.
+    ``checkpoint_every``, ``max_ticks``, ``overwrite``, ``learner``, ``offset``, ``handover``,
+    ``workers``, ``address``). Ctrl-C/SIGTERM stop after finalizing the dataset (the episode in
+    progress is lost) and return with ``interrupted=True``. With ``workers`` > 1 (or an ``address``)
+    the tries run on Ray workers and this process writes their episodes in try order: the dataset a
+    sequential collection with the same seed makes (:mod:`.parallel`).
     """
     with quiet_video_encoder():
         return _collect(out_dir, episodes, seed, resume, progress, options)
@@ -459,58 +467,82 @@ def _collect(out_dir: Path, episodes: int, seed: int, resume: bool, progress: bo
         make_learned_detector(settings["effective_detector"])
     settings["demonstrator"] = {**(session.profile.config.get("demonstrator") or {}),
                                 **((settings["config"] or {}).get("demonstrator") or {})}
-    dataset, next_try, have = open_collection(out_dir, settings, _identity(settings), resume)
+    pool = None
+    if settings["address"] is not None or (settings["workers"] or 1) > 1:  # Ray, reachable, before any dataset
+        from harvest_bt.learning.workers import WorkerPool
+
+        pool = WorkerPool(settings["workers"], settings["address"]).__enter__()
+    try:
+        dataset, next_try, have = open_collection(out_dir, settings, _identity(settings), resume)
+    except BaseException:
+        if pool is not None:
+            pool.__exit__(None, None, None)
+        raise
     report = CollectReport(kept=0, dropped=0, reasons=Counter(), frames=0, wall_s=0.0, out_dir=out_dir,
                            resumed_from=have, total_episodes=have, total_frames=int(dataset.meta.total_frames))
     max_tries = settings["max_tries"] if settings["max_tries"] is not None else 2 * int(episodes) + 20
-    since_checkpoint = 0
     bar = tqdm(total=int(episodes), initial=min(have, int(episodes)), unit="demo", dynamic_ncols=True,
                disable=None if progress else True, desc="collect")  # None: no bar off a terminal, lines still
     say = bar.write if progress else (lambda s: None)
     if have:
         say(f"resuming {out_dir}: {have} episode(s) there, next try {next_try}")
+    state = {"dataset": dataset, "next_try": next_try, "since_checkpoint": 0}
+
+    def wanted() -> bool:
+        return report.total_episodes < int(episodes) and report.tries < max_tries
+
+    def take(index: int, outcomes: list[_Try]) -> bool:
+        """Write try ``index``'s outcomes (tries come in order); False when no more tries are wanted."""
+        with interrupts_deferred():
+            for outcome in outcomes:
+                entry = _log_entry(outcome, recovery, settings["attempts"] > 1)
+                if outcome.success:
+                    for frame in outcome.frames:
+                        state["dataset"].add_frame(frame.to_lerobot(TASK))
+                    state["dataset"].save_episode()
+                    entry["episode_index"] = report.total_episodes
+                    report.kept += 1
+                    report.frames += len(outcome.frames)
+                    report.total_episodes += 1
+                    report.total_frames += len(outcome.frames)
+                    state["since_checkpoint"] += 1
+                    bar.update(1)
+                else:
+                    report.dropped += 1
+                    report.reasons[outcome.reason] += 1
+                with open(out_dir / LOG_FILE, "a") as fh:
+                    fh.write(json.dumps(entry) + "\n")
+                report.record_s += outcome.record_s
+                phi = entry["phi"]
+                what = (f"kept as episode {entry['episode_index']}, {entry['frames']} frames" if outcome.success
+                        else f"dropped: {outcome.reason}")
+                which = f", attempt {outcome.attempt_index + 1}" if settings["attempts"] > 1 else ""
+                took = f" ({outcome.wall_s:.1f} s)" if outcome is outcomes[-1] else ""  # the try's time
+                say(f"  try {index:3d} ({outcome.layout}{which}): fruit {entry['fruit_id']}"
+                    f"{'' if phi is None else f', φ={phi:.2f}'}: {what}{took}")
+            state["next_try"] = index + 1
+            report.tries += 1
+            report.episodes_s.append(outcomes[-1].wall_s)
+            bar.set_postfix(kept=report.kept, dropped=report.dropped, refresh=False)
+            if state["since_checkpoint"] >= int(settings["checkpoint_every"]) and report.total_episodes < int(episodes):
+                state["dataset"].finalize()
+                write_checkpoint(out_dir, state["next_try"])
+                state["dataset"] = LeRobotDataset.resume(settings["repo_id"], root=out_dir)
+                state["since_checkpoint"] = 0
+        return wanted()
+
     try:
         with sigterm_as_interrupt():
-            while report.total_episodes < int(episodes) and report.tries < max_tries:
-                index = next_try
-                outcomes = _run_try(index, episode_seed(settings["seed"], index), session, settings,
-                                    try_overrides(index, settings, overrides), learner=learner)
-                with interrupts_deferred():
-                    for outcome in outcomes:
-                        entry = _log_entry(outcome, recovery, settings["attempts"] > 1)
-                        if outcome.success:
-                            for frame in outcome.frames:
-                                dataset.add_frame(frame.to_lerobot(TASK))
-                            dataset.save_episode()
-                            entry["episode_index"] = report.total_episodes
-                            report.kept += 1
-                            report.frames += len(outcome.frames)
-                            report.total_episodes += 1
-                            report.total_frames += len(outcome.frames)
-                            since_checkpoint += 1
-                            bar.update(1)
-                        else:
-                            report.dropped += 1
-                            report.reasons[outcome.reason] += 1
-                        with open(out_dir / LOG_FILE, "a") as fh:
-                            fh.write(json.dumps(entry) + "\n")
-                        report.record_s += outcome.record_s
-                        phi = entry["phi"]
-                        what = (f"kept as episode {entry['episode_index']}, {entry['frames']} frames" if outcome.success
-                                else f"dropped: {outcome.reason}")
-                        which = f", attempt {outcome.attempt_index + 1}" if settings["attempts"] > 1 else ""
-                        took = f" ({outcome.wall_s:.1f} s)" if outcome is outcomes[-1] else ""  # the try's time
-                        say(f"  try {index:3d} ({outcome.layout}{which}): fruit {entry['fruit_id']}"
-                            f"{'' if phi is None else f', φ={phi:.2f}'}: {what}{took}")
-                    next_try = index + 1
-                    report.tries += 1
-                    report.episodes_s.append(outcomes[-1].wall_s)
-                    bar.set_postfix(kept=report.kept, dropped=report.dropped, refresh=False)
-                    if since_checkpoint >= int(settings["checkpoint_every"]) and report.total_episodes < int(episodes):
-                        dataset.finalize()
-                        write_checkpoint(out_dir, next_try)
-                        dataset = LeRobotDataset.resume(settings["repo_id"], root=out_dir)
-                        since_checkpoint = 0
+            if pool is None:
+                while wanted():
+                    index = state["next_try"]
+                    take(index, _run_try(index, episode_seed(settings["seed"], index), session, settings,
+                                         try_overrides(index, settings, overrides), learner=learner))
+            elif wanted():
+                from .parallel import run_tries_on_workers
+
+                run_tries_on_workers(pool, session, settings, overrides, state["next_try"],
+                                     max_tries - report.tries, int(episodes) - report.total_episodes, take)
     except KeyboardInterrupt:
         report.interrupted = True
         say("interrupted: finalizing the dataset (the try in progress is lost)")
@@ -519,11 +551,14 @@ def _collect(out_dir: Path, episodes: int, seed: int, resume: bool, progress: bo
         # checkpoint, so that a resume rolls back to it
         bar.close()
         with contextlib.suppress(Exception):
-            dataset.finalize()
+            state["dataset"].finalize()
         raise
+    finally:
+        if pool is not None:
+            pool.__exit__(None, None, None)
     bar.close()
-    dataset.finalize()
-    write_checkpoint(out_dir, next_try)
+    state["dataset"].finalize()
+    write_checkpoint(out_dir, state["next_try"])
     report.complete = report.total_episodes >= int(episodes)
     report.wall_s = time.perf_counter() - t_start
     return report

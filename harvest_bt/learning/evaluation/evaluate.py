@@ -56,6 +56,7 @@ from harvest_bt.metrics import summarise
 from harvest_bt.outputs import write_atomic
 
 from .episodes import DEMONSTRATOR, EpisodeJob, EpisodeResult, PolicyCache, jsonable, policy_config, run_episode
+from .sweep import GLOB_CHARS, RUN_PREFIX, expand_glob, expand_run, write_sweep
 from .tables import seed_text, table1_markdown, write_tables
 
 log = logging.getLogger("harvest_bt.evaluate")
@@ -210,6 +211,13 @@ def parse_methods(text: str) -> dict[str, str | None]:
             raise ValueError(f"--methods: {name!r} has an empty checkpoint path")
         if name in methods:
             raise ValueError(f"--methods: method {name!r} given twice")
+        if not sep and (name.startswith(RUN_PREFIX) or GLOB_CHARS.search(name)):  # a sweep: many checkpoints
+            expanded = expand_run(name) if name.startswith(RUN_PREFIX) else expand_glob(name)
+            for one, path in expanded.items():
+                if one in methods:
+                    raise ValueError(f"--methods: method {one!r} given twice")
+                methods[one] = path
+            continue
         if not sep:  # a bare name: the demonstrator, a checkpoint folder of that name, or the shipped one
             spec = None if name == DEMONSTRATOR else (name if Path(name).exists() else f"shipped:{name}")
         methods[name] = spec
@@ -306,6 +314,7 @@ def evaluate(methods: dict[str, str | None], out_dir: Path, cases: int = 25, see
         report.wall_s = time.perf_counter() - t_start
         report.files.update(write_tables(results, out_dir, cases,
                                          extra={"seed": seed_value, "tree": tree, "layouts": list(layouts)}))
+        report.files.update({f"sweep_{k}": v for k, v in write_sweep(results, out_dir, cases).items()})
         state = dict(settings, plan=plan, wall_s=round(report.wall_s, 2), interrupted=report.interrupted,
                      running=current, status={n: {"attempts": len(m.attempts), "episodes": len(m.episodes),
                                                   "error": m.error} for n, m in results.items()})
