@@ -66,6 +66,8 @@ def bare_copy(node: py_trees.behaviour.Behaviour) -> py_trees.behaviour.Behaviou
         return py_trees.decorators.Timeout(node.name, bare_copy(node.decorated), duration=1e9)
     if isinstance(node, py_trees.decorators.Repeat):
         return py_trees.decorators.Repeat(node.name, bare_copy(node.decorated), num_success=-1)
+    if isinstance(node, py_trees.decorators.Retry):
+        return py_trees.decorators.Retry(node.name, bare_copy(node.decorated), num_failures=node.num_failures)
     if isinstance(node, py_trees.decorators.Decorator):
         return type(node)(node.name, bare_copy(node.decorated))
     if node.children:

@@ -95,12 +95,15 @@ def measure(name: str, condition: dict[str, Any], tree: str, cases: int, seed: i
 
 
 def end_kind(episode: dict[str, Any]) -> str:
-    """How an episode ended, in a few words: "fault", "lost frames", "no candidates", "budget"."""
+    """How an episode ended, in a few words: "fault", "camera gone", "no candidates", "cases reached"
+    (the evaluation's attempts were all made), "budget" (the episode's time)."""
     reason = str(episode.get("end_reason") or "")
     if episode.get("fault") or reason.startswith("fault"):
         return "fault"
     if "lost frame" in reason:
         return "camera gone"
+    if reason.startswith("cases reached") or reason.startswith("attempt budget"):
+        return "cases reached"
     if "budget" in reason or "enough" in reason:
         return "budget"
     return reason.split(":")[0] or "?"

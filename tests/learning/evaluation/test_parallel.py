@@ -25,7 +25,8 @@ def _job(index: int, max_attempts: int, method: str = "m") -> EpisodeJob:
 
 
 def _rows(job: EpisodeJob, n: int) -> list[dict]:
-    return [dict(job.meta, attempt=i + 1, success=True) for i in range(n)]
+    return [dict(job.meta, attempt=i + 1, success=True, approach=True, outcome="success", failure_reason=None,
+                 phi=0.1, cycle_time_s=10.0) for i in range(n)]
 
 
 class BackwardsPool:
@@ -147,15 +148,18 @@ def test_a_worker_keeps_at_most_its_share_of_checkpoints() -> None:
     assert cache.get(session, None, 0) is None    # the demonstrator: the episode's drivers bring it
 
 
-def test_workers_without_ray_say_how_to_install_it(monkeypatch, capsys, tmp_path) -> None:
+@pytest.mark.parametrize("command", [["eval", "--methods", "demonstrator"], ["collect", "--episodes", "2"]])
+def test_workers_without_ray_say_how_to_install_it(monkeypatch, capsys, tmp_path, command) -> None:
     from harvest_bt.cli import main
 
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
-    code = main(["eval", "--methods", "demonstrator", "--workers", "2", "--out", str(tmp_path / "e")])
+    code = main([*command, "--workers", "2", "--out", str(tmp_path / "e")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and err == ["harvest-bt: error: --workers 2 needs Ray, which is not installed: "
                                  "pip install 'harvest-bt[ray]' (scripts/setup.sh installs it)"]
     assert not (tmp_path / "e").exists()
+    assert main([*command, "--workers", "0", "--out", str(tmp_path / "e")]) == 2
+    assert "--workers must be ≥ 1, got 0" in capsys.readouterr().err
 
 
 def test_a_cluster_that_cannot_be_reached_is_one_line(capsys, tmp_path) -> None:
@@ -238,3 +242,56 @@ def test_an_evaluation_sent_to_a_two_node_cluster(in_process, tmp_path) -> None:
         assert _records(tmp_path) == in_process
     finally:
         cluster.shutdown()
+
+
+class FakeWorkers(BackwardsPool):
+    """A WorkerPool stand-in for evaluate(): 4 attempts an episode; Ctrl-C while waiting for the
+    ``interrupt_at``-th result."""
+
+    interrupt_at: int | None = None
+    last: FakeWorkers | None = None
+
+    def __init__(self, workers=None, address=None):
+        super().__init__(slots=workers or 2, sizes={i: 4 for i in range(64)})
+        self.address, self.waits, self.forced = address, 0, []
+        FakeWorkers.last = self
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.closed = True
+
+    def wait(self, refs):
+        self.waits += 1
+        if self.interrupt_at is not None and self.waits >= self.interrupt_at:
+            raise KeyboardInterrupt
+        return super().wait(refs)
+
+    def cancel(self, refs, force=False):
+        super().cancel(refs)
+        if force:
+            self.forced.extend(refs)
+
+
+def test_evaluate_on_workers_writes_in_plan_order_and_ctrl_c_keeps_what_was_accepted(monkeypatch, tmp_path):
+    from harvest_bt.learning import workers
+
+    monkeypatch.setattr(workers, "WorkerPool", FakeWorkers)
+    monkeypatch.setattr(workers, "import_ray", lambda n=None: None)
+    report = ev.evaluate({"a": None, "b": None}, tmp_path / "all", cases=10, progress=False,
+                         profile=sim_profile(), workers=2)
+    assert report.complete and FakeWorkers.last.closed
+    for name in ("a", "b"):
+        rows = [json.loads(line) for line in (tmp_path / "all" / name / "attempts.jsonl").read_text().splitlines()]
+        assert [r["episode"] for r in rows] == [0] * 4 + [1] * 4 + [2] * 2
+        episodes = (tmp_path / "all" / name / "episodes.jsonl").read_text().splitlines()
+        assert [json.loads(e)["end_reason"] for e in episodes] == ["no candidates", "no candidates", "cases reached"]
+
+    monkeypatch.setattr(FakeWorkers, "interrupt_at", 3)
+    report = ev.evaluate({"a": None}, tmp_path / "cut", cases=10, progress=False, profile=sim_profile(), workers=2)
+    assert report.interrupted and not report.complete and FakeWorkers.last.closed
+    assert FakeWorkers.last.forced                       # the tasks in flight were killed
+    kept = (tmp_path / "cut" / "a" / "attempts.jsonl").read_text().splitlines()
+    assert len(kept) == 8                                # the two episodes accepted before Ctrl-C
+    assert json.loads((tmp_path / "cut" / "eval.json").read_text())["interrupted"] is True
