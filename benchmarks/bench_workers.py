@@ -2,9 +2,10 @@
 evaluation ≥ 1.7× faster on 2 workers than on 1 on this 2-core machine; per-episode overhead ≤ 5 %
 of an episode's wall time).
 
-1. ``eval --cases 25 --seed 0`` with the shipped hp-act and the sim's default (learned) detector:
-   in this process (``--workers 1``), then on 2 Ray workers. The attempt records are compared (they
-   must be equal) and the wall times give the speed-up.
+1. ``eval --cases 25 --seed 0`` with the shipped hp-act and the sim's default (learned) detector
+   (``--detector ground_truth``: the renderer's): in this process (``--workers 1``), then on 2 Ray
+   workers. The attempt records are compared (they must be equal) and the wall times give the
+   speed-up.
 2. ``collect --episodes 20`` (ground-truth detector, the default image size), in-process and on 2
    workers, the datasets compared episode by episode (frame counts and the log).
 3. What Ray costs: starting it (``ray.init`` with 2 workers), each task's round trip beyond the
@@ -14,6 +15,7 @@ of an episode's wall time).
    measured per-episode wall times (one worker per core, Ray's costs as measured here).
 
 Run on a quiet machine: .venv/bin/python benchmarks/bench_workers.py [--out runs/bench-workers]
+[--detector ground_truth] [--collect-episodes 0]
 """
 
 from __future__ import annotations
@@ -60,16 +62,20 @@ def attempts(out: Path, method: str = "hp-act") -> list[dict]:
     return [json.loads(line) for line in (out / method / "attempts.jsonl").read_text().splitlines()]
 
 
-def bench_eval(out: Path, times: dict) -> dict:
+def bench_eval(out: Path, times: dict, detector: str) -> dict:
+    from harvest_bt.drivers.profiles import load_profile
     from harvest_bt.learning.evaluation.evaluate import evaluate
 
+    profile = load_profile("sim")
+    if detector == "ground_truth":
+        profile = profile.with_config({"detector": {"type": "ground_truth"}})
     methods = {"hp-act": "shipped:hp-act"}
     start = time.perf_counter()
-    one = evaluate(methods, out / "eval-1", cases=25, seed=0, progress=False)
+    one = evaluate(methods, out / "eval-1", cases=25, seed=0, progress=False, profile=profile)
     wall_1 = time.perf_counter() - start
     times["submit"].clear(), times["result"].clear(), times["values"].clear()
     start = time.perf_counter()
-    two = evaluate(methods, out / "eval-2", cases=25, seed=0, progress=False, workers=2)
+    two = evaluate(methods, out / "eval-2", cases=25, seed=0, progress=False, profile=profile, workers=2)
     wall_2 = time.perf_counter() - start
     same = attempts(out / "eval-1") == attempts(out / "eval-2")
     refs = sorted(times["result"], key=lambda r: times["submit"][r])   # in the order they were sent
@@ -117,40 +123,46 @@ def on_paper(per_episode_s: float, episodes: int, cores: int, start_s: float, fi
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="runs/bench-workers")
-    parser.add_argument("--collect-episodes", type=int, default=20)
+    parser.add_argument("--collect-episodes", type=int, default=20, help="0: no collection")
+    parser.add_argument("--detector", choices=("profile", "ground_truth"), default="profile",
+                        help="the evaluation's detector: the sim profile's (learned) or the renderer's ground truth")
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     times = timed_pool()
     start_s = ray_start()
-    ev = bench_eval(out, times)
-    co = bench_collect(out, args.collect_episodes)
+    ev = bench_eval(out, times, args.detector)
+    co = bench_collect(out, args.collect_episodes) if args.collect_episodes else None
     steady_1 = statistics.mean(ev["episodes_1"][1:])          # in process, after the first episode
     steady_2 = statistics.mean(ev["episodes_2"][2:] or ev["episodes_2"])   # on a worker (one core), after its first
     first_extra = max(ev["episodes_2"][:2]) - steady_2
     trip = statistics.median(ev["round_trip_extra"])
-    per_try = statistics.mean(co["per_try_2"][2:] or co["per_try_2"])
     per_episode_attempts = ev["attempts"] / len(ev["episodes_1"])
     # on N cores: N one-core workers, each episode as long as on a worker here
     eval_100 = {c: on_paper(steady_2, math.ceil(100 / per_episode_attempts), c, start_s, first_extra, trip)
                 for c in (8, 64)}
-    collect_1000 = {c: on_paper(per_try, int(1000 * co["tries"] / args.collect_episodes), c, start_s, first_extra, trip)
-                    for c in (8, 64)}
-    summary = {"ray_start_s": start_s, "eval": ev, "collect": co, "first_episode_extra_s": first_extra,
-               "round_trip_extra_median_s": trip, "overhead_share": trip / statistics.mean(ev["episodes_2"]),
-               "on_paper": {"eval_100_s": eval_100, "collect_1000_s": collect_1000}}
-    (out / "bench_workers.json").write_text(json.dumps(summary, indent=1))
-    print(f"eval, 25 cases (hp-act, learned detector): {ev['wall_1']:.1f} s in process, {ev['wall_2']:.1f} s on "
+    summary = {"detector": args.detector, "ray_start_s": start_s, "eval": ev, "collect": co,
+               "first_episode_extra_s": first_extra, "round_trip_extra_median_s": trip,
+               "overhead_share": trip / statistics.mean(ev["episodes_2"]), "on_paper": {"eval_100_s": eval_100}}
+    detector = "learned detector" if args.detector == "profile" else "ground-truth detector"
+    print(f"eval, 25 cases (hp-act, {detector}): {ev['wall_1']:.1f} s in process, {ev['wall_2']:.1f} s on "
           f"2 workers: {ev['speedup']:.2f}×; records {'identical' if ev['same_records'] else 'DIFFERENT'}")
-    print(f"collect, {args.collect_episodes} episodes ({co['tries']} tries): {co['wall_1']:.1f} s in process, "
-          f"{co['wall_2']:.1f} s on 2 workers: {co['speedup']:.2f}×; logs "
-          f"{'identical' if co['same_log'] else 'DIFFERENT'}, frames {co['frames']}")
     print(f"Ray start (2 local workers): {start_s:.1f} s; first episode on a fresh worker: +{first_extra:.1f} s; "
           f"per-task round trip beyond the episode: {trip * 1000:.0f} ms median "
           f"({100 * summary['overhead_share']:.2f} % of an episode's {statistics.mean(ev['episodes_2']):.1f} s)")
-    print(f"episode (steady): {steady_1:.1f} s in process, {steady_2:.1f} s on a worker; try on a worker: {per_try:.1f} s")
-    print("on paper: 100-case evaluation " + ", ".join(f"{c} cores {v:.0f} s" for c, v in eval_100.items())
-          + "; 1,000 demonstrations " + ", ".join(f"{c} cores {v / 60:.0f} min" for c, v in collect_1000.items()))
+    print(f"episode (steady): {steady_1:.1f} s in process, {steady_2:.1f} s on a worker")
+    print("on paper: 100-case evaluation " + ", ".join(f"{c} cores {v:.0f} s" for c, v in eval_100.items()))
+    if co is not None:
+        per_try = statistics.mean(co["per_try_2"][2:] or co["per_try_2"])
+        collect_1000 = {c: on_paper(per_try, int(1000 * co["tries"] / args.collect_episodes), c, start_s,
+                                    first_extra, trip) for c in (8, 64)}
+        summary["on_paper"]["collect_1000_s"] = collect_1000
+        print(f"collect, {args.collect_episodes} episodes ({co['tries']} tries): {co['wall_1']:.1f} s in process, "
+              f"{co['wall_2']:.1f} s on 2 workers: {co['speedup']:.2f}×; logs "
+              f"{'identical' if co['same_log'] else 'DIFFERENT'}, frames {co['frames']}; a try on a worker "
+              f"{per_try:.1f} s; on paper, 1,000 demonstrations: "
+              + ", ".join(f"{c} cores {v / 60:.0f} min" for c, v in collect_1000.items()))
+    (out / "bench_workers.json").write_text(json.dumps(summary, indent=1))
     return 0
 
 
