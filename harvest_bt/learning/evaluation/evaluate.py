@@ -428,6 +428,8 @@ def _cut_to_cases(result: EpisodeResult, needed: int) -> None:
     both write the same records (docs/design.md §13)."""
     if len(result.attempts) < needed or needed <= 0:
         return
+    if len(result.attempts) == needed and str(result.attempts[-1].get("failure_reason") or "").startswith("fault"):
+        return  # the fault cut the last attempt needed short: a run for exactly these ends the same way
     del result.attempts[needed:]
     kept = {row.get("attempt") for row in result.attempts}
     result.queries[:] = [q for q in result.queries if q.get("attempt") in kept]

@@ -124,6 +124,10 @@ def test_an_episode_cut_to_the_cases_drops_its_later_fault() -> None:
     ev._cut_to_cases(result, 4)
     assert len(result.attempts) == 4 and result.queries == [{"attempt": 2}]
     assert (result.end_reason, result.error, result.fault) == ("cases reached", None, None)
+    cut_short = EpisodeResult(job, attempts=_rows(job, 4), end_reason="fault: boom", fault="fault on L0: boom")
+    cut_short.attempts[-1]["failure_reason"] = "fault: tree 'harvest': node … raised"
+    ev._cut_to_cases(cut_short, 4)   # the fault ended the 4th attempt: a run for 4 ends with it too
+    assert (len(cut_short.attempts), cut_short.end_reason, cut_short.fault) == (4, "fault: boom", "fault on L0: boom")
     short = EpisodeResult(job, attempts=_rows(job, 2), end_reason="no candidates", error="crash")
     ev._cut_to_cases(short, 4)
     assert (len(short.attempts), short.end_reason, short.error) == (2, "no candidates", "crash")
