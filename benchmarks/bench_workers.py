@@ -2,10 +2,10 @@
 evaluation ≥ 1.7× faster on 2 workers than on 1 on this 2-core machine; per-episode overhead ≤ 5 %
 of an episode's wall time).
 
-1. ``eval --cases 25 --seed 0`` with the shipped hp-act and the sim's default (learned) detector
-   (``--detector ground_truth``: the renderer's): in this process (``--workers 1``), then on 2 Ray
-   workers. The attempt records are compared (they must be equal) and the wall times give the
-   speed-up.
+1. ``eval --cases 25 --seed 0`` (or ``--cases``, ``--seed``) with the shipped hp-act and the sim's
+   default (learned) detector (``--detector ground_truth``: the renderer's): in this process
+   (``--workers 1``), then on 2 Ray workers. The attempt records are compared (they must be equal)
+   and the wall times give the speed-up.
 2. ``collect --episodes 20`` (ground-truth detector, the default image size), in-process and on 2
    workers, the datasets compared episode by episode (frame counts and the log).
 3. What Ray costs: starting it (``ray.init`` with 2 workers), each task's round trip beyond the
@@ -15,7 +15,7 @@ of an episode's wall time).
    measured per-episode wall times (one worker per core, Ray's costs as measured here).
 
 Run on a quiet machine: .venv/bin/python benchmarks/bench_workers.py [--out runs/bench-workers]
-[--detector ground_truth] [--collect-episodes 0]
+[--detector ground_truth] [--collect-episodes 0] [--cases 25] [--seed 0]
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ def attempts(out: Path, method: str = "hp-act") -> list[dict]:
     return [json.loads(line) for line in (out / method / "attempts.jsonl").read_text().splitlines()]
 
 
-def bench_eval(out: Path, times: dict, detector: str) -> dict:
+def bench_eval(out: Path, times: dict, detector: str, cases: int, seeds: list[int]) -> dict:
     from harvest_bt.drivers.profiles import load_profile
     from harvest_bt.learning.evaluation.evaluate import evaluate
 
@@ -71,11 +71,12 @@ def bench_eval(out: Path, times: dict, detector: str) -> dict:
         profile = profile.with_config({"detector": {"type": "ground_truth"}})
     methods = {"hp-act": "shipped:hp-act"}
     start = time.perf_counter()
-    one = evaluate(methods, out / "eval-1", cases=25, seed=0, progress=False, profile=profile)
+    seed = seeds[0] if len(seeds) == 1 else seeds
+    one = evaluate(methods, out / "eval-1", cases=cases, seed=seed, progress=False, profile=profile)
     wall_1 = time.perf_counter() - start
     times["submit"].clear(), times["result"].clear(), times["values"].clear()
     start = time.perf_counter()
-    two = evaluate(methods, out / "eval-2", cases=25, seed=0, progress=False, profile=profile, workers=2)
+    two = evaluate(methods, out / "eval-2", cases=cases, seed=seed, progress=False, profile=profile, workers=2)
     wall_2 = time.perf_counter() - start
     same = attempts(out / "eval-1") == attempts(out / "eval-2")
     refs = sorted(times["result"], key=lambda r: times["submit"][r])   # in the order they were sent
@@ -124,6 +125,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="runs/bench-workers")
     parser.add_argument("--collect-episodes", type=int, default=20, help="0: no collection")
+    parser.add_argument("--cases", type=int, default=25, help="the evaluation's cases")
+    parser.add_argument("--seed", default="0", help="the evaluation's seeds (as eval --seed)")
     parser.add_argument("--detector", choices=("profile", "ground_truth"), default="profile",
                         help="the evaluation's detector: the sim profile's (learned) or the renderer's ground truth")
     args = parser.parse_args()
@@ -131,7 +134,9 @@ def main() -> int:
     out.mkdir(parents=True, exist_ok=True)
     times = timed_pool()
     start_s = ray_start()
-    ev = bench_eval(out, times, args.detector)
+    from harvest_bt.learning.evaluation.evaluate import parse_seeds
+
+    ev = bench_eval(out, times, args.detector, args.cases, parse_seeds(args.seed))
     co = bench_collect(out, args.collect_episodes) if args.collect_episodes else None
     steady_1 = statistics.mean(ev["episodes_1"][1:])          # in process, after the first episode
     steady_2 = statistics.mean(ev["episodes_2"][2:] or ev["episodes_2"])   # on a worker (one core), after its first
@@ -145,7 +150,8 @@ def main() -> int:
                "first_episode_extra_s": first_extra, "round_trip_extra_median_s": trip,
                "overhead_share": trip / statistics.mean(ev["episodes_2"]), "on_paper": {"eval_100_s": eval_100}}
     detector = "learned detector" if args.detector == "profile" else "ground-truth detector"
-    print(f"eval, 25 cases (hp-act, {detector}): {ev['wall_1']:.1f} s in process, {ev['wall_2']:.1f} s on "
+    print(f"eval, {args.cases} cases, seed {args.seed} (hp-act, {detector}): {ev['wall_1']:.1f} s in process, "
+          f"{ev['wall_2']:.1f} s on "
           f"2 workers: {ev['speedup']:.2f}×; records {'identical' if ev['same_records'] else 'DIFFERENT'}")
     print(f"Ray start (2 local workers): {start_s:.1f} s; first episode on a fresh worker: +{first_extra:.1f} s; "
           f"per-task round trip beyond the episode: {trip * 1000:.0f} ms median "

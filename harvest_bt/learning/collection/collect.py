@@ -49,9 +49,10 @@ Interrupting (Ctrl-C, SIGTERM) loses only the episode in progress: the dataset i
 :func:`collect` returns with ``interrupted=True``; ``collect(..., resume=True)`` (the default)
 re-opens it and goes on where it stopped.
 
-At ~510 lines this module is a little over the house's 500: the options, one try and the loop over
-tries are read together (a try's outcome is what the loop logs and keeps); the dataset on disk is
-:mod:`.dataset`, the signal handling :mod:`.interrupts`.
+At ~560 lines this module is over the house's 500: the options, one try and the loop over tries
+are read together (a try's outcome is what the loop logs and keeps); the dataset on disk is
+:mod:`.dataset`, the signal handling :mod:`harvest_bt.interrupts`, the tries on Ray workers
+:mod:`.parallel`.
 """
 
 from __future__ import annotations
