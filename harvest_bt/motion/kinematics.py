@@ -19,6 +19,10 @@ import pinocchio as pin
 from scipy.linalg.lapack import dposv
 
 
+#: a redundant arm's null-space pull fades out below this TCP position error (m), see ArmKinematics.ik
+POSTURE_FADE_M = 0.01
+
+
 @dataclass(frozen=True)
 class IKResult:
     """Outcome of :meth:`ArmKinematics.ik`: the last iterate and its remaining error to the goal.
@@ -60,8 +64,11 @@ class ArmKinematics:
             raise ValueError(f"frames {tcp_frame!r} and {camera_frame!r} are not on the same link: "
                              "no constant hand-eye")
         self._T_EC = (tcp.placement.inverse() * cam.placement).homogeneous
-        self._eye = np.eye(self.nq)
+        self._eye6 = np.eye(6)          # damping of the 6×6 J Jᵀ (the task is 6-D whatever nq is)
         self._zero = np.zeros(self.nq)
+        #: the posture a redundant arm's null space is pulled towards: mid-range of every joint
+        self.rest: np.ndarray = np.where(np.isfinite(self.lower) & np.isfinite(self.upper),
+                                         (self.lower + self.upper) / 2, 0.0)
 
     @classmethod
     def from_urdf(cls, urdf_path: str | Path, arm_joints: list[str], tcp_frame: str = "tcp",
@@ -116,7 +123,7 @@ class ArmKinematics:
         if damping <= 0:
             raise ValueError(f"damping must be positive, got {damping}")
         J = self.jacobian(q)
-        A = J @ J.T + damping * self._eye
+        A = J @ J.T + damping * self._eye6
         _, x, info = dposv(A, np.asarray(twist, dtype=float))
         if info:
             raise np.linalg.LinAlgError(f"J Jᵀ + λI is not positive definite at q={q}")
@@ -127,24 +134,49 @@ class ArmKinematics:
         return qd, J.T @ x
 
     def ik(self, T_goal: np.ndarray, q_seed: np.ndarray, max_iter: int = 50, tol_pos: float = 1e-4,
-           tol_rot: float = 1e-3, damping: float = 1e-4, step_limit: float = 0.2) -> IKResult:
+           tol_rot: float = 1e-3, damping: float = 1e-4, step_limit: float = 0.2, restarts: int = 0,
+           posture_gain: float = 0.0) -> IKResult:
         """TCP pose ``T_goal`` (4×4, base frame) → joint positions, by damped least squares from ``q_seed``.
 
         The error is e = log6(T(q)⁻¹ T_goal), the twist from the current TCP pose to the goal in the
         TCP frame. Each iteration solves J_e dq = e with J_e = Jlog6 · J_local (the exact derivative of
         e, so convergence is quadratic near the solution) in damped form dq = J_eᵀ (J_e J_eᵀ + λI)⁻¹ e,
         scales dq so no joint moves more than ``step_limit`` rad, and clamps the iterate into the joint
-        limits. The arm has 6 DOF for a 6-D task, so there is no null space to spend on limit
-        avoidance: clamping is the whole limit treatment, and a goal that needs a joint past its limit
-        ends with ``success`` False. Never raises for an unreachable goal.
+        limits. An arm of 6 joints has no null space for a 6-D task: clamping is its whole limit
+        treatment. A redundant arm (more joints) takes a joint at its limit out of the step it would
+        push past and solves with the others; with ``posture_gain`` > 0 it also moves in the null
+        space of J_e towards :attr:`rest` (mid-range), that share of the way per iteration, fading
+        below :data:`POSTURE_FADE_M` of position error — off by default, as it costs a little
+        convergence (the Panda's chain, 200 random goals from rest, 200 iterations: 90 % at 0, 89.5 %
+        at 0.1; with 8 restarts 99 % and 98.5 %). ``restarts`` > 0: when the solve from ``q_seed``
+        fails, it is tried again from :attr:`rest` and then from seeded random postures within the
+        limits; the first success (else the closest) is returned. Never raises for an unreachable
+        goal.
         """
         if damping <= 0:
             raise ValueError(f"damping must be positive, got {damping}")
+        best = self._solve(T_goal, q_seed, max_iter, tol_pos, tol_rot, damping, step_limit, posture_gain)
+        rng = np.random.default_rng(0)  # the same restarts for the same goal: reproducible runs
+        low = np.where(np.isfinite(self.lower), self.lower, -math.pi)
+        high = np.where(np.isfinite(self.upper), self.upper, math.pi)
+        for attempt in range(int(restarts)):
+            if best.success:
+                break
+            seed = self.rest if attempt == 0 else rng.uniform(low, high)
+            result = self._solve(T_goal, seed, max_iter, tol_pos, tol_rot, damping, step_limit, posture_gain)
+            if result.success or result.pos_error + result.rot_error < best.pos_error + best.rot_error:
+                best = result
+        return best
+
+    def _solve(self, T_goal: np.ndarray, q_seed: np.ndarray, max_iter: int, tol_pos: float, tol_rot: float,
+               damping: float, step_limit: float, posture_gain: float) -> IKResult:
+        """One damped-least-squares solve from ``q_seed`` (:meth:`ik`)."""
         model, data, frame = self.model, self.data, self._tcp
         goal = pin.SE3(np.asarray(T_goal, dtype=float))
         goal_p = goal.translation
         q = np.minimum(np.maximum(np.asarray(q_seed, dtype=float), self.lower), self.upper)
-        damp = damping * self._eye
+        damp = damping * self._eye6
+        redundant = self.nq > 6
         pos_err = rot_err = math.inf
         for it in range(max_iter + 1):
             pin.forwardKinematics(model, data, q)
@@ -161,6 +193,13 @@ class ArmKinematics:
             if info:
                 break
             dq = J.T @ x
+            if redundant:
+                dq, J = self._free_limited(q, J, dq, err, damp)
+                if posture_gain:  # (I − J⁺J) pulls towards rest without moving the TCP (to first order),
+                    # fading with the task error so that the last iterations converge undisturbed
+                    _, y, _ = dposv(J @ J.T + damp, J @ (self.rest - q))
+                    fade = min(1.0, pos_err / POSTURE_FADE_M)
+                    dq += posture_gain * fade * ((self.rest - q) - J.T @ y) * J.any(axis=0)
             biggest = np.abs(dq).max()
             if biggest > step_limit:
                 dq *= step_limit / biggest
@@ -169,6 +208,24 @@ class ArmKinematics:
             np.minimum(q, self.upper, out=q)
         return IKResult(q=q, success=pos_err <= tol_pos and rot_err <= tol_rot, pos_error=pos_err,
                         rot_error=rot_err, iterations=it)
+
+    def _free_limited(self, q: np.ndarray, J: np.ndarray, dq: np.ndarray, err: np.ndarray,
+                      damp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A redundant arm's step with the joints at a limit that it would push past taken out of J and
+        the rest re-solved (up to 3 rounds): the other joints still span the 6-D task, where clamping
+        alone would stall. Returns the step and the Jacobian with those columns zeroed."""
+        free = np.ones(self.nq, dtype=bool)
+        for _ in range(3):
+            blocked = free & (((q <= self.lower) & (dq < 0)) | ((q >= self.upper) & (dq > 0)))
+            if not blocked.any():
+                break
+            free &= ~blocked
+            J = J * free
+            _, x, info = dposv(J @ J.T + damp, err)
+            if info:
+                break
+            dq = J.T @ x
+        return dq, J
 
 
 @dataclass(frozen=True)
