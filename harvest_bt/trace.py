@@ -8,7 +8,6 @@ target P̂ with its ground-truth id, and e_t. The arm's joint limits are stored 
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np

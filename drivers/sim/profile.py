@@ -102,15 +102,15 @@ def _generator_params(params: Any) -> dict[str, Any]:
     if unknown:
         raise ValueError(f"sim profile: unknown layout_params {sorted(unknown)} (allowed: {', '.join(GENERATOR_PARAMS)})")
     checked = {}
-    for key, value in params.items():
+    for key, given in params.items():
         kind = GENERATOR_PARAMS[key]
-        if value is None and key == "front_leaves":
+        if given is None and key == "front_leaves":
             checked[key] = None
             continue
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or (kind is int and value != int(value)):
+        if isinstance(given, bool) or not isinstance(given, (int, float)) or (kind is int and given != int(given)):
             raise ValueError(f"sim profile: layout_params {key} must be {'an integer' if kind is int else 'a number'}, "
-                             f"got {value!r}")
-        checked[key] = kind(value)
+                             f"got {given!r}")
+        checked[key] = kind(given)
     return checked
 
 
