@@ -12,7 +12,7 @@ from harvest_bt.interfaces import DONE, RUNNING, MotionStatus
 from harvest_bt.method.transforms import apply_action, matrix_to_pose, pose_to_matrix
 from harvest_bt.types import Detection, RGBDFrame
 
-from .scene import BIN_CENTRE, MockScene
+from .scene import BIN_HALF_SIZE, MockScene
 
 # TCP looking along +x_B with the image's y axis pointing down (columns: x_E, y_E, z_E).
 R_FORWARD = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -78,7 +78,7 @@ class MockGripper:
         if g >= 0.5 and self.held_id is not None:
             fruit = self.scene.fruit(self.held_id)
             fruit.held, fruit.attached = False, False
-            fruit.in_bin = bool(np.all(np.abs(self.tcp() - BIN_CENTRE) <= np.array([0.15, 0.15, 0.25])))
+            fruit.in_bin = bool(np.all(np.abs(self.tcp() - self.scene.bin_centre) <= BIN_HALF_SIZE + [0, 0, 0.05]))
             self.held_id = None
         self.g = g
 
@@ -92,6 +92,29 @@ class MockGripper:
         """A stop keeps the current opening: never drop a held fruit."""
 
 
+class HeldFruitCarrier:
+    """Carries the fruit the gripper holds with the TCP (``tcp()``: its position, m): still on its stem
+    until the TCP has pulled it more than ``detach_distance`` from where it was grasped, then loose.
+    Call :meth:`observe` after every control period."""
+
+    def __init__(self, scene: MockScene, gripper: MockGripper, tcp, detach_distance: float = 0.03) -> None:
+        self.scene, self.gripper, self.tcp, self.detach_distance = scene, gripper, tcp, detach_distance
+        self._grasp_at: np.ndarray | None = None
+
+    def observe(self) -> None:
+        if self.gripper.held_id is None:
+            self._grasp_at = None
+            return
+        p = self.tcp()
+        fruit = self.scene.fruit(self.gripper.held_id)
+        if self._grasp_at is None:
+            self._grasp_at = p.copy()
+        if fruit.attached and np.linalg.norm(p - self._grasp_at) > self.detach_distance:
+            fruit.attached = False  # pulled off the stem
+        if not fruit.attached:
+            fruit.centre = fruit.centre + (p - fruit.harvest_point())
+
+
 class MockMotion:
     """TCP motion with per-step and workspace clamps; a pose outside the workspace fails like IK would."""
 
@@ -103,9 +126,8 @@ class MockMotion:
         self.T_EC, self.control_rate, self.max_step, self.move_speed = T_EC, control_rate, max_step, move_speed
         self.home = home
         self.workspace = workspace or (np.array([-0.3, -0.7, 0.05]), np.array([1.0, 0.7, 1.0]))
-        self.detach_distance = detach_distance
+        self._carrier = HeldFruitCarrier(scene, gripper, lambda: self.ee_pose()[:3, 3], detach_distance)
         self._goal: np.ndarray | None = None
-        self._grasp_at: np.ndarray | None = None
         self.commands = 0
         self.step_observers: list = []
 
@@ -117,7 +139,7 @@ class MockMotion:
         return self.ee_pose() @ self.T_EC
 
     def named_pose(self, name: str) -> np.ndarray:
-        poses = {"home": self.home, "bin": pose_to_matrix(BIN_CENTRE + [0, 0, 0.15], matrix_to_pose(self.home)[1])}
+        poses = {"home": self.home, "bin": pose_to_matrix(self.scene.bin_centre + [0, 0, 0.15], matrix_to_pose(self.home)[1])}
         if name not in poses:
             raise KeyError(f"no named pose {name!r} (have: {', '.join(poses)})")
         return poses[name]
@@ -129,22 +151,10 @@ class MockMotion:
         p, r = matrix_to_pose(T)
         self.arm.command_joint_positions(np.concatenate([p, r]))
         self.commands += 1
-        self._carry_held_fruit(p)
+        self._carrier.observe()
         self.clock.advance(1.0 / self.control_rate)
         for observe in self.step_observers:
             observe()
-
-    def _carry_held_fruit(self, p: np.ndarray) -> None:
-        if self.gripper.held_id is None:
-            self._grasp_at = None
-            return
-        fruit = self.scene.fruit(self.gripper.held_id)
-        if self._grasp_at is None:
-            self._grasp_at = p.copy()
-        if fruit.attached and np.linalg.norm(p - self._grasp_at) > self.detach_distance:
-            fruit.attached = False  # pulled off the magnet
-        if not fruit.attached:
-            fruit.centre = fruit.centre + (p - fruit.harvest_point())
 
     def execute_action(self, action: np.ndarray) -> MotionStatus:
         action = np.asarray(action, float)

@@ -16,6 +16,10 @@ from .devices import (R_FORWARD, ManualClock, MockArm, MockCamera, MockDetector,
 from .scene import MockScene
 
 
+#: a scripted scene (:meth:`MockScene.from_config`): fruits, leaves, scripted misses, the bin
+SCENE_SPEC = Section({"fruits": value(list), "leaves": value(list | None), "dropouts": value(dict),
+                      "bin_centre": value(tuple[float, float, float], description="m, base frame")})
+
 #: the mock profile's config (harvest_bt.config_schema): checked before any driver is built
 CONFIG_SPEC = Section({
     "camera": Section({"width": value(int, 32), "height": value(int, 32), "f": value(float, 1.0, description="px"),
@@ -25,7 +29,7 @@ CONFIG_SPEC = Section({
     "confidence": value(float, 0.0, 1.0),
     "grasp_radius": value(float, 0.0, description="m"),
     "lost_frames": value(list[int], description="capture indices that return no frame"),
-    "scene": Section({"fruits": value(list), "leaves": value(list | None), "dropouts": value(dict)}),
+    "scene": SCENE_SPEC,
 })
 
 

@@ -55,6 +55,8 @@ class MockScene:
     leaves: list[MockLeaf] = field(default_factory=list)
     dropouts: dict[int, set[int]] = field(default_factory=dict)
     detect_calls: int = 0
+    #: the bin's centre (base frame, m); a fruit released within BIN_HALF_SIZE (z: + 5 cm) of it is binned
+    bin_centre: np.ndarray = field(default_factory=lambda: BIN_CENTRE.copy())
 
     @classmethod
     def from_config(cls, config: dict[str, Any]) -> "MockScene":
@@ -63,7 +65,8 @@ class MockScene:
                   for f in config.get("fruits", [])]
         leaves = [MockLeaf(np.asarray(l["centre"], float), tuple(l["size"])) for l in config.get("leaves", [])]
         dropouts = {int(k): set(int(i) for i in v) for k, v in (config.get("dropouts") or {}).items()}
-        return cls(fruits=fruits, leaves=leaves, dropouts=dropouts)
+        bin_centre = np.asarray(config.get("bin_centre", BIN_CENTRE), float)
+        return cls(fruits=fruits, leaves=leaves, dropouts=dropouts, bin_centre=bin_centre)
 
     def fruit(self, fruit_id: int) -> MockFruit:
         return next(f for f in self.fruits if f.id == fruit_id)

@@ -23,9 +23,10 @@ import numpy as np
 from harvest_bt.config_schema import Section, require, value
 from harvest_bt.drivers.detectors import DETECTOR_SPEC, make_sim_detector
 from harvest_bt.drivers.policies import DEMONSTRATOR_OPTIONS, POLICY_SPEC, make_policy
-from harvest_bt.motion.config import ArmLimits, load_arm_config
+from harvest_bt.motion.config import load_arm
 from harvest_bt.motion.executor import CartesianExecutor
 from harvest_bt.motion.kinematics import ArmKinematics
+from harvest_bt.motion.poses import turned_configuration
 from harvest_bt.interfaces import Drivers, Policy
 from harvest_bt.method.params import EXECUTION
 
@@ -116,14 +117,8 @@ def _generator_params(params: Any) -> dict[str, Any]:
 
 def bin_configuration(kinematics: ArmKinematics, position) -> np.ndarray:
     """Joints putting the TCP at ``position`` over the bin, in the home posture turned to face −y."""
-    seed = np.array(home_q(), float)
-    seed[0] -= np.pi / 2
-    T = kinematics.fk(seed)
-    T[:3, 3] = np.asarray(position, float)
-    result = kinematics.ik(T, seed, max_iter=200)
-    if not result.success:
-        raise ValueError(f"sim profile: bin_position {list(position)} is out of the arm's reach")
-    return result.q
+    return turned_configuration(kinematics, np.array(home_q(), float), position, -np.pi / 2,
+                                what="sim profile: bin_position")
 
 
 def build(config: dict[str, Any], seed: int | None = None, *, control_rate: float = EXECUTION.control_rate,
@@ -147,9 +142,9 @@ def build(config: dict[str, Any], seed: int | None = None, *, control_rate: floa
     renderer = SimRenderer(world, camera_config, image_effects=effects)
     camera = SimCamera(renderer, lost_frame_rate=float(config.get("lost_frame_rate", 0.0)), seed=noise_seed + 1)
     detector = make_sim_detector(config.get("detector"), world, camera, noise_seed + 2)
-    arm_config = load_arm_config()
-    kinematics = ArmKinematics.from_urdf(arm_config.urdf, arm_config.arm_joints)
-    motion = CartesianExecutor(kinematics, arm, gripper, ArmLimits.from_config(arm_config, kinematics),
+    description = load_arm()
+    kinematics = description.kinematics
+    motion = CartesianExecutor(kinematics, arm, gripper, description.limits,
                                named_poses={}, named_configurations={
                                    "home": np.asarray(home_q()),
                                    "bin": bin_configuration(kinematics, config.get("bin_position", BIN_DROP_POSITION))},

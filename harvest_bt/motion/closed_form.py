@@ -24,7 +24,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .config import load_arm_config
+from .config import load_arm
 from .kinematics import ArmKinematics
 
 #: Joint axes the closed form assumes, joint1…joint6: yaw, pitch, pitch, roll, pitch, roll.
@@ -92,8 +92,7 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 @lru_cache(maxsize=1)
 def arm_geometry() -> ArmGeometry:
     """The shipped arm's geometry (``arm.yaml``'s URDF through Pinocchio), built once."""
-    config = load_arm_config()
-    return ArmGeometry.from_kinematics(ArmKinematics.from_urdf(config.urdf, config.arm_joints))
+    return ArmGeometry.from_kinematics(load_arm().kinematics)
 
 
 def _rz(a: float) -> np.ndarray:

@@ -44,7 +44,7 @@ from harvest_bt.interfaces import DONE, RUNNING, Arm, Gripper, MotionStatus
 from harvest_bt.method.params import EXECUTION
 from harvest_bt.method.transforms import apply_action, matrix_to_rotvec, rotvec_to_matrix
 
-from .config import ArmLimits, load_arm_config
+from .config import ArmLimits, load_arm
 from .kinematics import ArmKinematics, IKResult
 from .smoothing import JointSmoother
 
@@ -178,13 +178,16 @@ class CartesianExecutor:
     @classmethod
     def from_config(cls, arm: Arm, gripper: Gripper, arm_yaml: str | Path | None = None,
                     **kwargs) -> CartesianExecutor:
-        """Kinematics and limits from ``arm.yaml`` (default: the shipped one) and its URDF.
+        """Kinematics and limits from ``arm.yaml`` (default: the shipped one) and its URDF, with its TCP and
+        camera frames (:func:`~.config.load_arm`); arm.yaml's ``home``, when it names one, is the named
+        configuration "home" unless ``named_configurations`` gives another.
 
         ``kwargs`` are those of ``__init__`` (``named_poses`` and ``workspace`` are required).
         """
-        config = load_arm_config(arm_yaml)
-        kinematics = ArmKinematics.from_urdf(config.urdf, config.arm_joints)
-        return cls(kinematics, arm, gripper, ArmLimits.from_config(config, kinematics), **kwargs)
+        description = load_arm(arm_yaml)
+        if description.config.home is not None:
+            kwargs["named_configurations"] = {"home": description.home, **(kwargs.get("named_configurations") or {})}
+        return cls(description.kinematics, arm, gripper, description.limits, **kwargs)
 
     # -- state -------------------------------------------------------------------------------------------
 

@@ -18,6 +18,12 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dposv
 
+from .config import DEFAULT_CAMERA_FRAME, DEFAULT_TCP_FRAME
+from .hand_eye import HandEye
+
+
+#: the camera frame added to the model for a hand–eye transform given as numbers (arm.yaml ``hand_eye``)
+HAND_EYE_FRAME = "hand_eye_camera"
 
 #: a redundant arm's null-space pull fades out below this TCP position error (m), see ArmKinematics.ik
 POSTURE_FADE_M = 0.01
@@ -41,7 +47,8 @@ class IKResult:
 class ArmKinematics:
     """Kinematics of the arm joints, with the TCP frame E and the camera frame C (OpenCV convention)."""
 
-    def __init__(self, model: pin.Model, tcp_frame: str = "tcp", camera_frame: str = "camera_optical") -> None:
+    def __init__(self, model: pin.Model, tcp_frame: str = DEFAULT_TCP_FRAME,
+                 camera_frame: str = DEFAULT_CAMERA_FRAME) -> None:
         """Wrap a Pinocchio model whose joints are exactly the arm joints (1 DOF each, revolute or prismatic)."""
         if model.nq != model.nv or model.nq != model.njoints - 1:
             raise ValueError(f"every joint of the model must have one DOF (nq={model.nq}, nv={model.nv}, "
@@ -71,10 +78,16 @@ class ArmKinematics:
                                          (self.lower + self.upper) / 2, 0.0)
 
     @classmethod
-    def from_urdf(cls, urdf_path: str | Path, arm_joints: list[str], tcp_frame: str = "tcp",
-                  camera_frame: str = "camera_optical") -> ArmKinematics:
-        """Build from a URDF, keeping ``arm_joints`` (in URDF order) and locking every other joint at neutral."""
-        full = pin.buildModelFromUrdf(str(urdf_path))
+    def from_urdf(cls, urdf_path: str | Path, arm_joints: list[str], tcp_frame: str = DEFAULT_TCP_FRAME,
+                  camera_frame: str | None = DEFAULT_CAMERA_FRAME, hand_eye: HandEye | None = None) -> ArmKinematics:
+        """Build from a URDF, keeping ``arm_joints`` (in URDF order) and locking every other joint at neutral.
+
+        With ``hand_eye`` (a calibration given as numbers) the camera is a frame :data:`HAND_EYE_FRAME`
+        added at ``hand_eye.T`` from its parent frame (the TCP frame when it names none), and
+        ``camera_frame`` must be None."""
+        if (hand_eye is None) == (camera_frame is None):
+            raise ValueError("give the camera as a URDF frame or as a hand-eye transform, exactly one")
+        full = _parse_urdf(urdf_path)
         names = list(full.names)[1:]
         missing = [j for j in arm_joints if j not in names]
         if missing:
@@ -84,6 +97,15 @@ class ArmKinematics:
             raise ValueError(f"{urdf_path}: arm_joints {list(arm_joints)} are not in URDF order {kept}")
         lock = [full.getJointId(j) for j in names if j not in arm_joints]
         model = pin.buildReducedModel(full, lock, pin.neutral(full)) if lock else full
+        if hand_eye is not None:
+            parent = hand_eye.parent or tcp_frame
+            if not model.existFrame(parent):
+                raise ValueError(f"the URDF has no frame {parent!r} (hand_eye.parent)")
+            parent_id = model.getFrameId(parent)
+            frame = model.frames[parent_id]
+            model.addFrame(pin.Frame(HAND_EYE_FRAME, frame.parentJoint, parent_id,
+                                     frame.placement * pin.SE3(hand_eye.T), pin.FrameType.OP_FRAME))
+            camera_frame = HAND_EYE_FRAME
         return cls(model, tcp_frame, camera_frame)
 
     @property
@@ -226,6 +248,23 @@ class ArmKinematics:
                 break
             dq = J.T @ x
         return dq, J
+
+
+def _parse_urdf(urdf_path: str | Path) -> pin.Model:
+    try:
+        return pin.buildModelFromUrdf(str(urdf_path))
+    except (RuntimeError, ValueError) as exc:
+        raise ValueError(f"{urdf_path} cannot be read as a URDF ({str(exc).strip().splitlines()[0]})") from exc
+
+
+def urdf_frames(urdf_path: str | Path) -> list[str]:
+    """The names of every frame (links and joints) of a URDF, as Pinocchio reads it."""
+    return [frame.name for frame in _parse_urdf(urdf_path).frames]
+
+
+def urdf_joint_names(urdf_path: str | Path) -> list[str]:
+    """The movable joints of a URDF (fixed joints are not joints to Pinocchio)."""
+    return list(_parse_urdf(urdf_path).names)[1:]
 
 
 @dataclass(frozen=True)
