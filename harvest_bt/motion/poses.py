@@ -25,6 +25,6 @@ def turned_configuration(kinematics: ArmKinematics, home: np.ndarray, position, 
     T[:3, 3] = np.asarray(position, float)
     result = kinematics.ik(T, seed, max_iter=200, restarts=8)
     if not result.success:
-        raise ValueError(f"{what} {list(np.round(np.asarray(position, float), 3))} is out of the arm's reach "
+        raise ValueError(f"{what} {np.round(np.asarray(position, float), 3).tolist()} is out of the arm's reach "
                          f"(closest: {result.pos_error * 1000:.0f} mm away)")
     return result.q
