@@ -2,13 +2,15 @@
 
 Implements the :class:`~harvest_bt.interfaces.Camera` protocol with docs/design.md §3 units: RGB
 uint8 H×W×3, depth float32 metres (0 = no depth) aligned to the colour image, K the colour stream's
-intrinsics (OpenCV camera frame), stamps in seconds. The D405 pitfalls of docs/design.md §10 are handled
+intrinsics (OpenCV camera frame) and its lens distortion (model and coefficients, kept on every frame
+and undone where eq. (6) back-projects), stamps in seconds. The D405 pitfalls of docs/design.md §10 are handled
 here once: the depth unit is read from the device (``get_depth_scale()``, 0.0001 m on a D405, never
 assumed to be 1 mm), depth is aligned to colour with ``rs.align``, intrinsics come from the stream
 profile.
 
 Recordings: librealsense ≥ 2.57 records ROS2 ``.db3`` files (``rs.recorder`` refuses any other
-extension) and still plays legacy ROS1 ``.bag`` files; both are accepted as ``bag=``.
+extension) and still plays legacy ROS1 ``.bag`` files; both are accepted as ``bag=``. Only ``.db3``
+is tested: this librealsense cannot write a ``.bag`` for a test to play.
 
 pyrealsense2 is imported on first use, so importing this module never fails on a machine without it
 (or without the libusb-1.0 it links against).
@@ -26,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from harvest_bt.interfaces import Clock
-from harvest_bt.types import RGBDFrame
+from harvest_bt.types import Distortion, RGBDFrame
 
 log = logging.getLogger(__name__)
 
@@ -119,6 +121,7 @@ class RealSenseCamera:
         self._align: Any = None
         self._bgr = False
         self._K: np.ndarray | None = None
+        self._distortion: Distortion | None = None
         self._depth_scale: float | None = None
         self._last_ms = (-math.inf, -math.inf)  # colour, depth timestamps last delivered
 
@@ -156,6 +159,11 @@ class RealSenseCamera:
             reason = _one_line(err)
             raise RealSenseError(f"{source}: no depth scale or colour intrinsics: {reason}") from None
         self._K = np.array([[intr.fx, 0.0, intr.ppx], [0.0, intr.fy, intr.ppy], [0.0, 0.0, 1.0]])
+        try:
+            self._distortion = Distortion(model=intr.model.name, coeffs=tuple(float(c) for c in intr.coeffs))
+        except ValueError as err:
+            pipeline.stop()
+            raise RealSenseError(f"{source}: colour stream: {err}") from None
         self._align = rs.align(rs.stream.color) if self.align_to_color else None
         self._last_ms = (-math.inf, -math.inf)
         self.exhausted = False
@@ -164,9 +172,9 @@ class RealSenseCamera:
             self._playback = device.as_playback()
             self._playback.resume()
         log.info(
-            "RealSense %s started: %dx%d@%d, colour %s, depth scale %g m, K=%s",
+            "RealSense %s started: %dx%d@%d, colour %s, depth scale %g m, K=%s, distortion %s",
             source, self.width, self.height, self.fps, "bgr8" if self._bgr else "rgb8",
-            self._depth_scale, self._K.tolist(),
+            self._depth_scale, self._K.tolist(), self._distortion.describe(),
         )
 
     def stop(self) -> None:
@@ -203,6 +211,14 @@ class RealSenseCamera:
         if self._K is None:
             raise RealSenseError("RealSense camera not started: call start() or capture() first")
         return self._K.copy()
+
+    @property
+    def distortion(self) -> Distortion:
+        """The colour stream's lens distortion (model and coefficients), as the device reports it: on
+        every frame, undone where eq. (6) back-projects (:mod:`harvest_bt.method.distortion`)."""
+        if self._distortion is None:
+            raise RealSenseError("RealSense camera not started: call start() or capture() first")
+        return self._distortion
 
     @property
     def depth_scale(self) -> float:
@@ -254,7 +270,7 @@ class RealSenseCamera:
         rgb = rgb[..., ::-1].copy() if self._bgr else rgb.copy()
         metres = np.asanyarray(depth.get_data()).astype(np.float32) * np.float32(self._depth_scale)
         stamp = self.clock.now() if self.clock is not None else color_ms / 1000.0
-        return RGBDFrame(rgb=rgb, depth=metres, K=self._K.copy(), stamp=float(stamp))
+        return RGBDFrame(rgb=rgb, depth=metres, K=self._K.copy(), stamp=float(stamp), distortion=self._distortion)
 
     # -- opening -----------------------------------------------------------------------------
 

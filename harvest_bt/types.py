@@ -11,6 +11,37 @@ from dataclasses import dataclass
 import numpy as np
 
 
+#: the lens distortion models harvest_bt.method.distortion undoes (librealsense's names)
+DISTORTION_MODELS = ("none", "brown_conrady", "inverse_brown_conrady", "kannala_brandt4")
+
+
+@dataclass(frozen=True)
+class Distortion:
+    """A camera's lens distortion: ``model`` (one of :data:`DISTORTION_MODELS`) and its five coefficients
+    in librealsense's order; undone where eq. (6) back-projects (:mod:`harvest_bt.method.distortion`)."""
+
+    model: str
+    coeffs: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if self.model not in DISTORTION_MODELS:
+            raise ValueError(f"lens distortion model {self.model!r} cannot be undone for back-projection "
+                             f"(supported: {', '.join(DISTORTION_MODELS)})")
+        coeffs = np.asarray(self.coeffs, dtype=float)
+        if coeffs.shape != (5,) or not np.all(np.isfinite(coeffs)):
+            raise ValueError(f"lens distortion {self.model!r} needs 5 finite coefficients, got {list(self.coeffs)}")
+
+    @property
+    def is_zero(self) -> bool:
+        """True when nothing needs undoing: no model, or a Brown–Conrady one with every coefficient 0 (a
+        fisheye model is never the identity)."""
+        return self.model == "none" or (self.model != "kannala_brandt4" and not any(self.coeffs))
+
+    def describe(self) -> str:
+        """For the log: the model and its coefficients."""
+        return f"{self.model} {np.round(self.coeffs, 6).tolist()}"
+
+
 @dataclass
 class RGBDFrame:
     """One camera frame.
@@ -18,6 +49,7 @@ class RGBDFrame:
     ``rgb``: uint8 H×W×3. ``depth``: float32 H×W metres (0/NaN = no depth). ``K``: 3×3 intrinsics.
     ``stamp``: capture time in seconds (the driver clock). ``T_BC``: 4×4 camera pose in the base frame
     at capture (eq. 6: forward kinematics times the hand–eye calibration), filled by the Detect leaf.
+    ``distortion``: the lens distortion of the image (None: none, as in the sim).
     """
 
     rgb: np.ndarray
@@ -25,6 +57,7 @@ class RGBDFrame:
     K: np.ndarray
     stamp: float = 0.0
     T_BC: np.ndarray | None = None
+    distortion: Distortion | None = None
 
 
 @dataclass

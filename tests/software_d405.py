@@ -28,12 +28,13 @@ HOLE = (slice(200, 280), slice(280, 360))  # depth pixels with no depth (rows, c
 T0_MS = 1000.0
 
 
-def _intrinsics(fx: float, fy: float, ppx: float, ppy: float) -> rs.intrinsics:
+def _intrinsics(fx: float, fy: float, ppx: float, ppy: float, model: rs.distortion = rs.distortion.none,
+                coeffs: tuple[float, ...] = (0.0,) * 5) -> rs.intrinsics:
     intr = rs.intrinsics()
     intr.width, intr.height = W, H
     intr.fx, intr.fy, intr.ppx, intr.ppy = fx, fy, ppx, ppy
-    intr.model = rs.distortion.none
-    intr.coeffs = [0.0] * 5
+    intr.model = model
+    intr.coeffs = list(coeffs)
     return intr
 
 
@@ -63,10 +64,12 @@ def rgb_image(n: int) -> np.ndarray:
 
 
 def record(path: Path, color_format: rs.format = rs.format.rgb8, colour: Callable[[int], np.ndarray] | None = None,
-           depth: np.ndarray | None = None, n_frames: int = N_FRAMES) -> Path:
+           depth: np.ndarray | None = None, n_frames: int = N_FRAMES,
+           color_distortion: tuple[rs.distortion, tuple[float, ...]] | None = None) -> Path:
     """Record ``n_frames`` synchronised depth + colour frames from a software device to ``path``:
     colour frame n is ``colour(n)`` (RGB, H×W×3; default :func:`rgb_image`), depth the z16 image
-    ``depth`` (default :func:`depth_units_image`).
+    ``depth`` (default :func:`depth_units_image`); the colour stream reports ``color_distortion``
+    (model, five coefficients; default none).
 
     The sensors are opened and started through the recorder's own sensor wrappers (that is what
     records); frames are injected into the software sensors. The file is complete once the
@@ -80,7 +83,7 @@ def record(path: Path, color_format: rs.format = rs.format.rgb8, colour: Callabl
     # A software sensor supports no option until registered; set_option(depth_units) would raise.
     depth_sensor.add_read_only_option(rs.option.depth_units, DEPTH_UNITS)
     depth_stream = _stream(rs.stream.depth, 0, rs.format.z16, 2, _intrinsics(*DEPTH_K))
-    color_stream = _stream(rs.stream.color, 1, color_format, 3, _intrinsics(*COLOR_K))
+    color_stream = _stream(rs.stream.color, 1, color_format, 3, _intrinsics(*COLOR_K, *(color_distortion or ())))
     depth_profile = rs.video_stream_profile(depth_sensor.add_video_stream(depth_stream))
     color_profile = rs.video_stream_profile(color_sensor.add_video_stream(color_stream))
     extrinsics = rs.extrinsics()

@@ -58,8 +58,8 @@ def build_candidates(
     compute_occlusion: bool = True,
 ) -> list[Candidate]:
     """Eq. (4)–(7): confidence floor, median mask depth, harvest pixel u*, back-projection into the base
-    frame with ``frame.K`` and ``T_BC``, occlusion index. Candidates come back in detection order with
-    ``priority`` unset (the scheduler fills it).
+    frame with ``frame.K``, ``frame.distortion`` and ``T_BC``, occlusion index. Candidates come back in
+    detection order with ``priority`` unset (the scheduler fills it).
 
     A detection is dropped when its mask has no valid depth or eq. (5) finds no depth-consistent pixel.
     The occluders of eq. (7) are the masks of every *other* detection that passed the confidence floor,
@@ -84,7 +84,7 @@ def build_candidates(
         if pixel is None:
             continue
         u_star = pixel + offset
-        P_C = backproject(u_star, float(depth[u_star[1], u_star[0]]), frame.K)
+        P_C = backproject(u_star, float(depth[u_star[1], u_star[0]]), frame.K, frame.distortion)
         phi = 0.0
         if compute_occlusion:
             others = [m[box] for j, m in enumerate(masks) if j != i]

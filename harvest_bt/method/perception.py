@@ -14,8 +14,9 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
+from harvest_bt.method.distortion import undistort_normalised
 from harvest_bt.method.params import PERCEPTION
-from harvest_bt.types import Detection
+from harvest_bt.types import Detection, Distortion
 
 
 def filter_by_confidence(detections: Sequence[Detection], c_min: float) -> list[Detection]:
@@ -118,8 +119,14 @@ def select_harvest_pixel(
     return np.array([wc0 + j, wr0 + i], dtype=np.int64)
 
 
-def backproject(u: np.ndarray, z: float, K: np.ndarray) -> np.ndarray:
-    """Eq. (6), first line: P_C = z · K⁻¹ [u; 1], the camera-frame point (OpenCV axes) of pixel u."""
+def backproject(u: np.ndarray, z: float, K: np.ndarray, distortion: Distortion | None = None) -> np.ndarray:
+    """Eq. (6), first line: P_C = z · K⁻¹ [u; 1], the camera-frame point (OpenCV axes) of pixel u.
+
+    With a lens ``distortion`` the pixel is undistorted first: P_C = z · [x; y; 1] with (x, y) its
+    undistorted normalised coordinates (:func:`~.distortion.undistort_normalised`)."""
+    if distortion is not None and not distortion.is_zero:
+        x, y = undistort_normalised(np.asarray(u, dtype=float)[:2], K, distortion)
+        return z * np.array([x, y, 1.0])
     uv1 = np.array([u[0], u[1], 1.0], dtype=float)
     return z * np.linalg.solve(np.asarray(K, dtype=float), uv1)
 

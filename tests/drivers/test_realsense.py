@@ -4,7 +4,7 @@ Each recording is made at run time from a pyrealsense2 software device (a depth 
 sensor with known intrinsics, a depth→colour extrinsic and depth units of 0.0001 m, like a D405)
 through ``rs.recorder``, then played back through :class:`RealSenseCamera`. librealsense 2.59
 records ROS2 ``.db3`` files only (``rs.recorder`` rejects a ``.bag`` name), so the recordings are
-``.db3``; the driver plays legacy ROS1 ``.bag`` files through the same call.
+``.db3``; the driver plays legacy ROS1 ``.bag`` files through the same call, untested here.
 """
 
 from __future__ import annotations
@@ -206,3 +206,36 @@ def test_module_imports_and_explains_without_pyrealsense2():
     )
     run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
     assert "libusb-1.0-0" in run.stdout and "pyrealsense2" in run.stdout
+
+
+#: a D405-like colour lens: the device reports Brown–Conrady with non-zero coefficients
+D405_LENS = (-0.0552, 0.0651, 0.00081, -0.00049, -0.0212)
+
+
+def test_the_colour_distortion_is_kept_on_every_frame_and_undone_by_eq6(tmp_path, caplog):
+    from harvest_bt.method.perception import backproject
+
+    path = record(tmp_path / "distorted.db3", n_frames=2, color_distortion=(rs.distortion.brown_conrady, D405_LENS))
+    with caplog.at_level("INFO", logger="harvest_bt.drivers.realsense"):
+        camera, frames = play(path)
+    assert camera.distortion.model == "brown_conrady"
+    np.testing.assert_allclose(camera.distortion.coeffs, D405_LENS, rtol=1e-6)
+    assert all(f.distortion == camera.distortion for f in frames)
+    assert "distortion brown_conrady [-0.0552, 0.0651" in caplog.text
+    # eq. (6) with the frame's distortion lands where librealsense deprojects the pixel
+    intr = rs.intrinsics()
+    intr.width, intr.height = W, H
+    intr.fx, intr.fy, intr.ppx, intr.ppy = COLOR_K
+    intr.model, intr.coeffs = rs.distortion.brown_conrady, list(D405_LENS)
+    for pixel in ([600.0, 30.0], [321.25, 239.75], [40.0, 450.0]):
+        P = backproject(np.array(pixel), 0.5, frames[0].K, frames[0].distortion)
+        np.testing.assert_allclose(P, rs.rs2_deproject_pixel_to_point(intr, pixel, 0.5), atol=2e-6)
+
+
+def test_a_model_that_cannot_be_undone_is_refused_in_one_line(tmp_path):
+    path = record(tmp_path / "modified.db3", n_frames=1,
+                  color_distortion=(rs.distortion.modified_brown_conrady, D405_LENS))
+    with pytest.raises(RealSenseError) as info:
+        RealSenseCamera(bag=path, timeout_ms=TIMEOUT_MS).start()
+    assert "lens distortion model 'modified_brown_conrady' cannot be undone" in str(info.value)
+    assert "\n" not in str(info.value)
