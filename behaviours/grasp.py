@@ -13,6 +13,7 @@ class GraspCompleted(HarvestBehaviour):
     """SUCCESS when the gripper is closed on a fruit (the gripper's holding signal), FAILURE otherwise."""
 
     DRIVERS = ("gripper",)
+    CONDITION = True
 
     def update(self) -> Status:
         return Status.SUCCESS if self.drivers.gripper.is_holding() else Status.FAILURE

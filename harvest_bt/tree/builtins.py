@@ -182,7 +182,7 @@ def _decorators() -> list[NodeSpec]:
         "FailureIsRunning": ("turn FAILURE into RUNNING", None),
         "RunningIsFailure": ("turn RUNNING into FAILURE", None),
         "RunningIsSuccess": ("turn RUNNING into SUCCESS", None),
-        "SuccessIsRunning": ("turn SUCCESS into RUNNING", None),
+        "SuccessIsRunning": ("turn SUCCESS into RUNNING", "KeepRunningUntilFailure"),
         "PassThrough": ("return the child's status unchanged", None),
     }
     specs += [NodeSpec(name, build=_plain_decorator(getattr(d, name)), doc=doc, btcpp_tag=tag, **decorator)

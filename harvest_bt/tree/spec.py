@@ -62,6 +62,8 @@ class HarvestBehaviour(py_trees.behaviour.Behaviour):
       a py_trees blackboard client, so the activity stream and the dumps attribute every access.
     - ``DRIVERS``: names of the drivers it uses (attributes of the ``drivers`` object passed to
       ``setup(drivers=...)``); fetched in :meth:`setup` and available as ``self.drivers``.
+    - ``CONDITION``: true for a leaf that only checks (SUCCESS or FAILURE, never RUNNING, no effect on
+      the world): a BehaviorTree.CPP ``Condition`` on export, otherwise an ``Action``.
 
     Concrete drivers are injected at ``setup``, never imported by a leaf.
     """
@@ -70,6 +72,7 @@ class HarvestBehaviour(py_trees.behaviour.Behaviour):
     READS: ClassVar[dict[str, PortInformation]] = {}
     WRITES: ClassVar[dict[str, PortInformation]] = {}
     DRIVERS: ClassVar[tuple[str, ...]] = ()
+    CONDITION: ClassVar[bool] = False
 
     def __init__(self, name: str, **params: Any) -> None:
         super().__init__(name=name)

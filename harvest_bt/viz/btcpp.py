@@ -4,7 +4,8 @@ The document has one ``<BehaviorTree>`` for the main tree and one per distinct s
 a subtree node (``hbt.subtree``) becomes ``<SubTree ID=... name=.../>`` and its child the root of
 that ``<BehaviorTree>``. Expansions with the same exported body share an ID (the subtree's name);
 one that differs (other parameters) gets ``name_2``, ``name_3``, ... ``<TreeNodesModel>`` declares
-every leaf type and every non-standard control node, with their parameters as input ports.
+every leaf type (a ``Condition`` when the leaf class says ``CONDITION``, else an ``Action``) and every
+non-standard control node, with their parameters as input ports.
 
 Tags come from the registry (``NodeSpec.btcpp_tag_of(params)``: a sequence with memory is
 ``Sequence``, which like py_trees' restarts after a failure; without memory ``ReactiveSequence``)
@@ -132,6 +133,8 @@ class _Exporter:
             return tag, _builtin_ports(node)
         params = node_params(node)
         category = {"leaf": "Action", "decorator": "Decorator", "composite": "Control"}[node_kind(node)]
+        if category == "Action" and getattr(node, "CONDITION", False):
+            category = "Condition"
         self.models.setdefault(tag, (category, declared_params(node), set()))[2].update(params)
         return tag, params
 
@@ -153,7 +156,7 @@ class _Exporter:
     def nodes_model(self) -> ET.Element:
         """``<TreeNodesModel>``: every non-built-in type, its declared and used parameters as input ports."""
         model = ET.Element("TreeNodesModel")
-        order = {"Action": 0, "Control": 1, "Decorator": 2}
+        order = {"Action": 0, "Condition": 1, "Control": 2, "Decorator": 3}
         for tag, (category, declared, used) in sorted(self.models.items(), key=lambda i: (order[i[1][0]], i[0])):
             entry = ET.SubElement(model, category, {"ID": tag})
             for name, info in declared.items():

@@ -301,3 +301,48 @@ def test_tags_and_ports_follow_the_loader_registry() -> None:
     assert top[0][0][0].attrib == {"name": "Recover", "number_of_retries": "2"}
     model = doc.find("TreeNodesModel")
     assert [p.attrib["name"] for p in model.find("Control[@ID='RecoveryNode']")] == ["number_of_retries"]
+
+
+# -- the real BehaviorTree.CPP factory (C++, through the behaviortreepy bindings) ----------------------
+
+SIMPLE_TREES = ("harvest", "harvest_fixed_order", "harvest_no_persistence", "look")
+
+
+def _factory_with_models(bt: Any, xml: str) -> Any:
+    """A BT.CPP factory with every TreeNodesModel entry registered under its category."""
+    factory = bt.BehaviorTreeFactory()
+    register = {"Action": factory.register_simple_action, "Condition": factory.register_simple_condition,
+                "Decorator": factory.register_simple_decorator}
+    for entry in ET.fromstring(xml).find("TreeNodesModel"):
+        register[entry.tag](entry.get("ID"), lambda *args: bt.NodeStatus.SUCCESS)
+    return factory
+
+
+@pytest.mark.parametrize("tree", SIMPLE_TREES)
+def test_the_shipped_trees_pass_btcpp_verify_xml(tree):
+    """BT.CPP 4's own parser (VerifyXML: known node IDs, children per category, SubTree IDs) accepts the
+    export. The trees with Nav2's RecoveryNode are left out: the bindings can register no Control node."""
+    bt = pytest.importorskip("behaviortreepy", reason="behaviortreepy (BT.CPP bindings) is not installed")
+    from harvest_bt.tree.loader import TreeLibrary
+    from harvest_bt.tree.sources import default_tree_paths
+
+    xml = to_btcpp_xml(TreeLibrary.load(default_tree_paths()).build(tree), tree)
+    factory = _factory_with_models(bt, xml)
+    factory.register_behavior_tree_from_text(xml)
+    assert tree in factory.registered_behavior_trees()
+
+
+def test_grasp_completed_is_a_condition_and_success_is_running_a_builtin():
+    bt = pytest.importorskip("behaviortreepy", reason="behaviortreepy (BT.CPP bindings) is not installed")
+    from harvest_bt.tree.loader import TreeLibrary
+    from harvest_bt.tree.sources import default_tree_paths
+
+    xml = to_btcpp_xml(TreeLibrary.load(default_tree_paths()).build("harvest"), "harvest")
+    model = ET.fromstring(xml).find("TreeNodesModel")
+    assert model.find("Condition[@ID='GraspCompleted']") is not None
+    assert "<KeepRunningUntilFailure" in xml and "SuccessIsRunning" not in xml
+    # a condition may hold no child: BT.CPP itself refuses the edited document
+    broken = xml.replace('<GraspCompleted name="GraspCompleted" />',
+                         '<GraspCompleted name="GraspCompleted"><AlwaysSuccess /></GraspCompleted>')
+    with pytest.raises(Exception, match="must not have any child"):
+        _factory_with_models(bt, broken).register_behavior_tree_from_text(broken)
