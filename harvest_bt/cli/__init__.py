@@ -27,18 +27,18 @@ def _library(extra: list[str] | None):
     return TreeLibrary.load(default_tree_paths() + [Path(p) for p in (extra or [])])
 
 
-def _parse_sets(items: list[str]) -> dict[str, Any]:
+def _parse_sets(items: list[str], option: str = "--set") -> dict[str, Any]:
     """``--set name=value`` pairs; values are parsed as YAML scalars (5, 0.3, true, text)."""
     out = {}
     for item in items:
         name, sep, value = item.partition("=")
         if not sep or not name:
-            raise UsageError(f"--set expects name=value, got '{item}'")
+            raise UsageError(f"{option} expects name=value, got '{item}'")
         try:
             out[name] = yaml.safe_load(value)
         except yaml.YAMLError as err:
             problem = getattr(err, "problem", None) or str(err).splitlines()[0]
-            raise UsageError(f"--set {item!r}: the value is not valid YAML ({problem})") from err
+            raise UsageError(f"{option} {item!r}: the value is not valid YAML ({problem})") from err
     return out
 
 
@@ -270,6 +270,12 @@ def cmd_collect(args: argparse.Namespace) -> int:
             raise UsageError("--offset and --learner: one learner per collection (the offset demonstrator or a checkpoint)")
         options["offset"] = _value_range(args.offset, float, f"--offset {args.offset!r}: expected MIN:MAX metres off "
                                                             "the approach line, e.g. 0.005:0.025")
+    if args.teleop:
+        options["teleop"] = {"type": args.teleop, "config": _parse_sets(args.teleop_config or [], "--teleop-config"),
+                             **({"mapping": args.teleop_mapping} if args.teleop_mapping else {}),
+                             **({"step": args.teleop_step} if args.teleop_step is not None else {})}
+    elif args.teleop_config or args.teleop_mapping or args.teleop_step is not None:
+        raise UsageError("--teleop-config, --teleop-mapping and --teleop-step need --teleop TYPE")
     if args.handover:
         if not (args.learner or args.offset):
             raise UsageError("--handover needs --learner or --offset (what drives until the handover)")
@@ -454,7 +460,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-v", "--verbose", action="store_true")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("collect", help="record demonstrations with the scripted demonstrator (LeRobotDataset v3)")
+    p = sub.add_parser("collect", help="record demonstrations with the scripted demonstrator or a teleoperator "
+                                       "(LeRobotDataset v3)")
     p.add_argument("--episodes", type=int, required=True, help="demonstrations to keep (failed ones are dropped)")
     p.add_argument("--out", required=True, help="dataset directory (resumed if it exists)")
     p.add_argument("--seed", type=int, default=0, help="seed of the generated layouts")
@@ -486,6 +493,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--handover", metavar="FIRST:LAST",
                    help="with --learner or --offset: the executed action at which the demonstrator takes over, "
                         "drawn per try and attempt (default 12:72 with --learner, 1 to 6 s at 12 Hz; 20:52 with --offset)")
+    p.add_argument("--teleop", metavar="TYPE",
+                   help="teleoperated demonstrations: a LeRobot teleoperator (so101_leader, koch_leader, gamepad, "
+                        "keyboard_ee, ...; harvest_bt_replay replays a recording) gives every executed action of the "
+                        "policy phase instead of the demonstrator")
+    p.add_argument("--teleop-config", action="append", metavar="KEY=VALUE",
+                   help="a field of the teleoperator's LeRobot config (port=/dev/ttyACM0, id=leader, path=FILE); repeat")
+    p.add_argument("--teleop-mapping", choices=("joint", "cartesian"),
+                   help="joint: a leader arm of the follower's design (its <joint>.pos readings, degrees, are the "
+                        "follower's joint targets); cartesian: gamepad/keyboard deltas in the base frame (default: "
+                        "cartesian for gamepad and keyboards, joint otherwise)")
+    p.add_argument("--teleop-step", type=float, metavar="M",
+                   help="with the cartesian mapping: metres per control period at full deflection (default 0.01)")
     add_worker_options(p, "tries")
     p.set_defaults(func=cmd_collect)
 

@@ -30,6 +30,11 @@ the scripted demonstrator aiming a distance drawn per try from ``offset`` (m) of
 as the learner (:class:`~.handover.OffsetDemonstrator`): the correction back onto the line that a
 learned policy which drifted sideways needs, and that ordinary demonstrations never show.
 
+Teleoperated demonstrations (``teleop={type: ..., config: ..., mapping: ...}``, ``harvest-bt collect
+--teleop TYPE``): a LeRobot teleoperator gives every executed action of the policy phase in place of
+the demonstrator's, through the mapping of :mod:`.teleop` (a leader arm's joints, or a gamepad's
+deltas); the tree, e_t and the recording are those of a scripted collection. One process: no workers.
+
 Files in ``out_dir`` besides the dataset (LeRobot ignores them; :mod:`.dataset` writes them):
 
 - ``collect_config.json``: what the collection was made with (seed, tree, profile, overrides,
@@ -119,6 +124,8 @@ OPTIONS = {
                                           # the offset demonstrator aims at until the handover (:mod:`.handover`)
     "handover": None,                     # (first, last) executed action at which the demonstrator takes over;
                                           # default DEFAULT_HANDOVER (learner), DEFAULT_OFFSET_HANDOVER (offset)
+    "teleop": None,                       # teleoperated demonstrations: {type: a LeRobot teleoperator, config:
+                                          # {its fields}, mapping: joint|cartesian, ...} (:mod:`.teleop`)
     "workers": 1,                         # > 1: the tries as Ray tasks (:mod:`.parallel`); the same dataset
     "address": None,                      # an existing Ray cluster (its CPUs, or ``workers`` of them)
 }
@@ -201,7 +208,7 @@ def handover_step(seed: int, handover: tuple[int, int], attempt: int = 1) -> int
 
 
 def _run_try(index: int, seed: int, session: Session, settings: dict[str, Any], overrides: dict[str, Any],
-             learner: Any = None) -> list[_Try]:
+             learner: Any = None, teleop: Any = None) -> list[_Try]:
     """Try ``index``: one canopy, the tree run for up to ``settings["attempts"]`` attempts; one
     :class:`_Try` per attempt made (one with the reason when the run made none)."""
     t0 = time.perf_counter()
@@ -227,6 +234,14 @@ def _run_try(index: int, seed: int, session: Session, settings: dict[str, Any], 
     result.fruits = len(layout.fruits) if layout is not None else None
     recorder = DemoRecorder(drivers, settings["image_shape"], masks=bool(settings["masks"]))
     start = 0
+    operator = contextlib.nullcontext()
+    if teleop is not None:  # the operator's device gives every executed action of the policy phase
+        from .handover import AttemptProgress
+        from .teleop import teleoperation
+
+        operator = teleoperation(teleop, settings["teleop"], drivers, AttemptProgress(recorder).attempt,
+                                 chunk_size=max(int(try_session.params.get("k", 50)), 1))
+        drivers.policy = operator.policy
     if settings["offset"] is not None:
         from .handover import OffsetDemonstrator, draw_offset
 
@@ -247,7 +262,7 @@ def _run_try(index: int, seed: int, session: Session, settings: dict[str, Any], 
             drivers.policy = HandoverPolicy(learner, drivers.policy, start,
                                             steps_executed=lambda: len(recorder.frames) + recorder.rejected)
     try:
-        with recorder:
+        with recorder, operator:  # the operator's actions go through the recorder
             report = try_session.run(drivers, out_dir=None, max_ticks=settings["max_ticks"], **overrides)
     finally:
         drivers.close()
@@ -353,6 +368,14 @@ def _settings(seed: int, options: dict[str, Any]) -> dict[str, Any]:
     settings["handover"] = (first, last)
     if settings["learner"] is not None:
         settings["learner"] = str(settings["learner"])
+    if settings["teleop"] is not None:
+        from .teleop import check_teleop
+
+        settings["teleop"] = check_teleop(settings["teleop"])
+        if settings["learner"] is not None or offset is not None:
+            raise ValueError("teleop and a learner or offset: one source of actions per collection")
+        if (workers or 1) > 1 or settings["address"] is not None:
+            raise ValueError("teleoperated collection runs in one process (one operator, one device): no workers")
     return settings
 
 
@@ -372,6 +395,7 @@ def _identity(settings: dict[str, Any]) -> dict[str, Any]:
             "image_shape": list(settings["image_shape"]), "use_videos": bool(settings["use_videos"]),
             "masks": bool(settings["masks"]),
             "fps": FPS, "task": TASK, "demonstrator": settings.get("demonstrator"), **_learner_identity(settings),
+            **_teleop_identity(settings),
             **_layouts_identity(settings), **_detector_identity(settings),
             **({"attempts": settings["attempts"]} if settings["attempts"] > 1 else {})}
 
@@ -391,6 +415,13 @@ def _layouts_identity(settings: dict[str, Any]) -> dict[str, Any]:
     if settings["layouts"] == "fixed":
         return {}
     return {"layouts": settings["layouts"], "canopy": json.loads(json.dumps(MIXED_CANOPY))}
+
+
+def _teleop_identity(settings: dict[str, Any]) -> dict[str, Any]:
+    """The teleoperator type and its mapping (not its connection: a resume may find it on another port)."""
+    if settings["teleop"] is None:
+        return {}
+    return {"teleop": {k: v for k, v in settings["teleop"].items() if k != "config"}}
 
 
 def _learner_identity(settings: dict[str, Any]) -> dict[str, Any]:
@@ -460,6 +491,12 @@ def _collect(out_dir: Path, episodes: int, seed: int, resume: bool, progress: bo
         from harvest_bt.policy.lerobot import LeRobotPolicy
 
         learner = LeRobotPolicy.from_checkpoint(settings["learner"])
+    device = None
+    if settings["teleop"] is not None:  # an unknown type or a device that does not connect fails here
+        from .teleop import make_teleoperator, teleop_config
+
+        kind = settings["teleop"]["type"]
+        device = make_teleoperator(teleop_config(kind, settings["teleop"]["config"]), kind)
 
     # the detector and the demonstrator's options as the tries will build them (the profile's, under overrides)
     settings["effective_detector"] = (settings["detector"] or (settings["config"] or {}).get("detector")
@@ -538,7 +575,8 @@ def _collect(out_dir: Path, episodes: int, seed: int, resume: bool, progress: bo
                 while wanted():
                     index = state["next_try"]
                     take(index, _run_try(index, episode_seed(settings["seed"], index), session, settings,
-                                         try_overrides(index, settings, overrides), learner=learner))
+                                         try_overrides(index, settings, overrides), learner=learner,
+                                         teleop=device))
             elif wanted():
                 from .parallel import run_tries_on_workers
 
@@ -557,6 +595,8 @@ def _collect(out_dir: Path, episodes: int, seed: int, resume: bool, progress: bo
     finally:
         if pool is not None:
             pool.__exit__(None, None, None)
+        if device is not None:
+            device.disconnect()
     bar.close()
     state["dataset"].finalize()
     write_checkpoint(out_dir, state["next_try"])
