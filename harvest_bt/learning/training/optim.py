@@ -1,7 +1,17 @@
-"""The optimiser of a training run: LeRobot's preset for the policy, with torch's fused kernel."""
+"""The optimiser of a training run: LeRobot's preset for the policy, with torch's fused kernel.
+
+The kernel is not a hyperparameter, but torch keeps it in the param groups (``fused``), and LeRobot
+saves and reloads the param groups with a strict type check: ``lerobot-train --resume`` builds the
+preset unfused (``fused: None``) and refuses a checkpoint saved fused (``fused: True``). So the
+checkpoints are saved with the preset's value (:func:`lerobot_param_groups` around the save) and a
+resume here loads either form (:func:`load_training_state`), then runs fused again.
+"""
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 
@@ -29,3 +39,30 @@ def optimizer_steps(optimizer: Any) -> int:
     """The optimiser's own step count (the same for every parameter it has updated)."""
     counts = [int(s["step"]) for s in optimizer.state.values() if "step" in s]
     return max(counts) if counts else 0
+
+
+@contextlib.contextmanager
+def lerobot_param_groups(optimizer: Any) -> Iterator[None]:
+    """Within the block the param groups say ``fused: None``, as LeRobot's own preset does (a save
+    that ``lerobot-train --resume`` loads); the fused kernel is back after it."""
+    fused = [group.get("fused") for group in optimizer.param_groups]
+    for group in optimizer.param_groups:
+        if group.get("fused"):
+            group["fused"] = None
+    try:
+        yield
+    finally:
+        for group, value in zip(optimizer.param_groups, fused):
+            group["fused"] = value
+
+
+def load_training_state(resume_dir: Path, optimizer: Any, scheduler: Any) -> tuple[int, Any, Any]:
+    """LeRobot's ``load_training_state`` into the fused optimiser, from a checkpoint saved in either
+    form (LeRobot's ``fused: None``, or ``fused: True`` as harvest-bt saved before)."""
+    from lerobot.common.train_utils import load_training_state as lerobot_load
+
+    try:
+        with lerobot_param_groups(optimizer):
+            return lerobot_load(resume_dir, optimizer, scheduler)
+    except TypeError:
+        return lerobot_load(resume_dir, optimizer, scheduler)

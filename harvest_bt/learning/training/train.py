@@ -53,7 +53,7 @@ from harvest_bt.policy.checkpoints import last_checkpoint, method_of, resolve_pr
 from .data import open_dataset
 from .factory import make_config
 from .normalization import training_stats
-from .optim import make_optimizer, optimizer_steps
+from .optim import load_training_state, lerobot_param_groups, make_optimizer, optimizer_steps
 
 log = logging.getLogger(__name__)
 
@@ -327,8 +327,6 @@ def _prepare(start: _Start, dataset_root: Path, repo_id: str, out_dir: Path, met
 def _optimizer(cfg: Any, policy: Any, resume_dir: Path | None, lr: float | None, steps: int) -> tuple[Any, Any, int]:
     """(optimiser, scheduler, step): fresh (:func:`~.optim.make_optimizer`), or a resume's restored
     from its training state and set to ``lr`` when given."""
-    from lerobot.common.train_utils import load_training_state
-
     optimizer, scheduler = make_optimizer(cfg, policy)
     step = 0
     if resume_dir is not None:
@@ -458,9 +456,10 @@ def _save_checkpoint(run: _Run, steps: int) -> Path:
     from lerobot.utils.constants import PRETRAINED_MODEL_DIR
 
     ckpt = get_step_checkpoint_dir(run.out_dir, steps, run.step)
-    save_checkpoint(checkpoint_dir=ckpt, step=run.step, cfg=run.cfg, policy=run.policy, optimizer=run.optimizer,
-                    scheduler=run.scheduler, preprocessor=run.preprocessor, postprocessor=run.postprocessor,
-                    num_processes=1, batch_size=run.cfg.batch_size)
+    with lerobot_param_groups(run.optimizer):  # as lerobot-train saves them, so that it resumes from them
+        save_checkpoint(checkpoint_dir=ckpt, step=run.step, cfg=run.cfg, policy=run.policy, optimizer=run.optimizer,
+                        scheduler=run.scheduler, preprocessor=run.preprocessor, postprocessor=run.postprocessor,
+                        num_processes=1, batch_size=run.cfg.batch_size)
     write_policy_meta(ckpt / PRETRAINED_MODEL_DIR, run.action_frame)
     update_last_checkpoint(ckpt)
     return ckpt
