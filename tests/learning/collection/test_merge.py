@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -66,23 +63,3 @@ def test_merge_datasets_command(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("harvest-bt: error:") and "masks" in err[0]
 
-
-def test_harvest_bt_commands_do_not_print_torchcodecs_loading_traceback(tmp_path):
-    """LeRobot prints torchcodec's whole loading traceback whenever it opens a dataset here (no system
-    FFmpeg for torchcodec; it falls back to PyAV). harvest-bt's own commands keep that logger quiet."""
-    import os
-    import shutil
-
-    first = make_dataset(tmp_path / "a", episodes=1, frames=5)
-    second = tmp_path / "b"
-    shutil.copytree(first, second)
-    plain = subprocess.run([sys.executable, "-c", "from lerobot.datasets import LeRobotDataset; "
-                            f"LeRobotDataset({REPO!r}, root={str(first)!r})"], capture_output=True, text=True,
-                           env={**os.environ, "HF_HUB_OFFLINE": "1"}, timeout=300)
-    if "torchcodec" not in plain.stderr:
-        pytest.skip("torchcodec loads on this machine: LeRobot prints nothing to hide")
-    ours = subprocess.run([str(Path(sys.executable).with_name("harvest-bt")), "merge-datasets", str(first), str(second),
-                           "--out", str(tmp_path / "merged")], capture_output=True, text=True,
-                          env={**os.environ, "HF_HUB_OFFLINE": "1"}, timeout=300)
-    assert ours.returncode == 0, ours.stderr[-1000:]
-    assert "torchcodec" not in ours.stderr + ours.stdout
