@@ -169,10 +169,11 @@ class ArmKinematics:
         push past and solves with the others; with ``posture_gain`` > 0 it also moves in the null
         space of J_e towards :attr:`rest` (mid-range), that share of the way per iteration, fading
         below :data:`POSTURE_FADE_M` of position error — off by default, as it costs a little
-        convergence (the Panda's chain, 200 random goals from rest, 200 iterations: 90 % at 0, 89.5 %
-        at 0.1; with 8 restarts 99 % and 98.5 %). ``restarts`` > 0: when the solve from ``q_seed``
+        convergence. ``restarts`` > 0: when the solve from ``q_seed``
         fails, it is tried again from :attr:`rest` and then from seeded random postures within the
-        limits; the first success (else the closest) is returned. Never raises for an unreachable
+        limits; the first success (else the closest) is returned (200 random reachable poses from
+        home, 200 iterations: UR5 75 % plain, 99.5 % with 16 restarts; Panda 63 % and 100 %;
+        benchmarks/bench_ik.py). Never raises for an unreachable
         goal.
         """
         if damping <= 0:
