@@ -1,5 +1,6 @@
-"""Stand-in leaves shared by the tree tests: small HarvestBehaviour classes with declared parameters,
-no drivers, for loading, validating and ticking trees without the shipped leaves."""
+"""Stand-ins shared by the tests: small HarvestBehaviour leaves with declared parameters, no drivers,
+for loading, validating and ticking trees without the shipped leaves; and a gripper that only
+remembers its openings, for the motion tests."""
 
 from __future__ import annotations
 
@@ -87,3 +88,23 @@ def standin_registry(*leaves: type) -> Registry:
     for cls in leaves:
         registry.add_leaf(cls.__name__, cls, origin=__name__)
     return registry
+
+
+class FakeGripper:
+    """A gripper that remembers its openings (``calls``) and never holds anything."""
+
+    def __init__(self) -> None:
+        self.g, self.calls = 1.0, []
+
+    def set_opening(self, g: float) -> None:
+        self.g = g
+        self.calls.append(g)
+
+    def opening(self) -> float:
+        return self.g
+
+    def is_holding(self) -> bool:
+        return False
+
+    def stop(self) -> None:
+        pass

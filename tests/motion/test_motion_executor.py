@@ -10,6 +10,7 @@ from harvest_bt.method.transforms import matrix_to_rotvec, rotvec_to_matrix
 from harvest_bt.motion.config import ArmLimits, load_arm_config
 from harvest_bt.motion.executor import CartesianExecutor
 from harvest_bt.motion.kinematics import ArmKinematics
+from standins import FakeGripper
 
 # A generic configuration well away from singularities (joint5 far from 0: the wrist is not aligned).
 HOME_Q = np.array([0.3, 0.2, 1.6, 0.4, -0.9, -1.2])
@@ -40,24 +41,6 @@ class FakeArm:
 
     def stop(self) -> None:
         self.stops += 1
-
-
-class FakeGripper:
-    def __init__(self) -> None:
-        self.g, self.calls = 1.0, []
-
-    def set_opening(self, g: float) -> None:
-        self.g = g
-        self.calls.append(g)
-
-    def opening(self) -> float:
-        return self.g
-
-    def is_holding(self) -> bool:
-        return False
-
-    def stop(self) -> None:
-        pass
 
 
 @pytest.fixture(scope="module")

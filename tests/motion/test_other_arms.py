@@ -13,27 +13,9 @@ from harvest_bt.drivers.mock.devices import ManualClock, ServoPolicy
 from harvest_bt.method.transforms import matrix_to_rotvec
 from harvest_bt.motion.config import ARMS_DIR, load_arm
 from harvest_bt.motion.executor import CartesianExecutor
+from standins import FakeGripper
 
 ARMS = ["ur5", "panda"]
-
-
-class StillGripper:
-    """A gripper that only remembers its opening."""
-
-    def __init__(self) -> None:
-        self.g = 1.0
-
-    def set_opening(self, g: float) -> None:
-        self.g = g
-
-    def opening(self) -> float:
-        return self.g
-
-    def is_holding(self) -> bool:
-        return False
-
-    def stop(self) -> None:
-        pass
 
 
 @pytest.fixture(scope="module", params=ARMS)
@@ -77,7 +59,7 @@ def test_ik_round_trips_random_reachable_poses_from_home(arm):
 def _executor(arm, **fake):
     clock = ManualClock()
     fake_arm = FakeArm(arm.kinematics.joint_names, arm.limits, arm.home, arm.config.servo_rate, clock=clock, **fake)
-    motion = CartesianExecutor(arm.kinematics, fake_arm, StillGripper(), arm.limits, named_poses={},
+    motion = CartesianExecutor(arm.kinematics, fake_arm, FakeGripper(), arm.limits, named_poses={},
                                named_configurations={"home": arm.home},
                                workspace=(np.array([-1.0, -1.0, 0.0]), np.array([1.0, 1.0, 1.3])))
     return motion, fake_arm, clock
