@@ -21,6 +21,7 @@ LEARNED_OPTIONS = Section({
     "checkpoint": value(str, description="a detector checkpoint folder, a train-detector run, or shipped:NAME"),
     "mask_threshold": value(float, 0.0, 1.0, description="soft-mask level kept as the instance mask"),
     "min_pixels": value(int, 0, description="smaller masks are dropped"),
+    "device": value(str, description="auto (default), cpu, cuda, cuda:N, mps"),
 })
 #: :class:`~.sim.devices.SimGroundTruthDetector`'s options
 GROUND_TRUTH_OPTIONS = Section({

@@ -19,6 +19,7 @@ import numpy as np
 
 from harvest_bt.detection.checkpoints import DEFAULT_DETECTOR, load_detector, resolve_detector
 from harvest_bt.detection.inference import predict
+from harvest_bt.devices import resolve_device
 from harvest_bt.interfaces import FrameError
 from harvest_bt.types import Detection, RGBDFrame
 
@@ -27,9 +28,9 @@ MIN_SIDE = 32
 
 
 @lru_cache(maxsize=4)
-def _shared_model(folder: Path, mtime: float):
+def _shared_model(folder: Path, mtime: float, device: str):
     model, config, meta = load_detector(folder)
-    return model, config, meta
+    return model.to(device), config, meta
 
 
 def check_frame(frame: RGBDFrame) -> bool:
@@ -55,20 +56,23 @@ def check_frame(frame: RGBDFrame) -> bool:
 
 class LearnedDetector:
     """Detector driver over a trained checkpoint. ``mask_threshold``: soft-mask level kept as the
-    instance mask; ``min_pixels``: smaller masks are dropped (no depth median comes of them)."""
+    instance mask; ``min_pixels``: smaller masks are dropped (no depth median comes of them);
+    ``device``: where the network runs (:func:`~harvest_bt.devices.resolve_device`)."""
 
     def __init__(self, checkpoint: str = DEFAULT_DETECTOR, mask_threshold: float = 0.5,
-                 min_pixels: int = 20) -> None:
+                 min_pixels: int = 20, device: str | None = "auto") -> None:
         folder = resolve_detector(checkpoint)
         weights = folder / "model.safetensors"
-        self.model, self.config, self.meta = _shared_model(folder, weights.stat().st_mtime)
+        self.device = resolve_device(device)
+        self.model, self.config, self.meta = _shared_model(folder, weights.stat().st_mtime, self.device)
         self.checkpoint = str(checkpoint)
         self.mask_threshold, self.min_pixels = float(mask_threshold), int(min_pixels)
         self._lock = threading.Lock()  # one shared network: one forward pass at a time
 
     @property
     def name(self) -> str:
-        return f"learned ({self.checkpoint}, {self.config.backbone})"
+        on = "" if self.device == "cpu" else f", {self.device}"
+        return f"learned ({self.checkpoint}, {self.config.backbone}{on})"
 
     def detect(self, frame: RGBDFrame) -> list[Detection]:
         if not check_frame(frame):

@@ -4,7 +4,7 @@ One factory for every backend and for the callers that make a policy themselves 
 loads a checkpoint once for all its episodes): ``{type: demonstrator, ...options}`` is
 :class:`~harvest_bt.drivers.demonstrator.ScriptedDemonstrator` (options from the profile's
 ``demonstrator`` entry, then the policy config's own), ``{type: act, checkpoint: PATH | shipped:NAME}``
-is :class:`~harvest_bt.policy.lerobot.LeRobotPolicy`. The control rate is the tree's
+is :class:`~harvest_bt.policy.lerobot.LeRobotPolicy` (``device``: where it runs, ``auto`` by default). The control rate is the tree's
 (``control_rate``, docs/design.md §4): the demonstrator's speeds are per control period.
 """
 
@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 from harvest_bt.config_schema import Section, Variants, value
+from harvest_bt.devices import resolve_device
 from harvest_bt.interfaces import Policy
 
 from .demonstrator import ScriptedDemonstrator
@@ -31,7 +32,8 @@ DEMONSTRATOR_OPTIONS = Section({
 })
 #: a profile's ``policy`` entry
 POLICY_SPEC = Variants({"demonstrator": DEMONSTRATOR_OPTIONS,
-                        "act": Section({"checkpoint": value(str, description="a LeRobot checkpoint or shipped:NAME")})},
+                        "act": Section({"checkpoint": value(str, description="a LeRobot checkpoint or shipped:NAME"),
+                                        "device": value(str, description="auto (default), cpu, cuda, cuda:N, mps")})},
                        default="demonstrator")
 
 
@@ -47,5 +49,5 @@ def make_policy(policy_config: dict[str, Any], control_rate: float, seed: int,
 
         if "checkpoint" not in config:
             raise ValueError("policy type 'act' needs a 'checkpoint' path")
-        return LeRobotPolicy.from_checkpoint(config["checkpoint"])
+        return LeRobotPolicy.from_checkpoint(config["checkpoint"], device=resolve_device(config.get("device")))
     raise ValueError(f"unknown policy type {kind!r} (available: {', '.join(POLICY_TYPES)})")

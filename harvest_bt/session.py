@@ -94,8 +94,13 @@ class Session:
 
     def make_policy(self, policy_config: dict[str, Any], seed: int) -> Policy:
         """A policy from a profile-style ``policy`` config (``{type: act, checkpoint: ...}`` or
-        ``{type: demonstrator}``, with the profile's demonstrator options) at the tree's rate."""
-        return make_policy(policy_config, self.control_rate, seed, self.profile.config.get("demonstrator"))
+        ``{type: demonstrator}``, with the profile's demonstrator options) at the tree's rate; a
+        checkpoint runs on the profile policy's ``device`` unless the config names one."""
+        config = dict(policy_config)
+        device = (self.profile.config.get("policy") or {}).get("device")
+        if config.get("type") == "act" and device is not None:
+            config.setdefault("device", device)
+        return make_policy(config, self.control_rate, seed, self.profile.config.get("demonstrator"))
 
     def open_drivers(self, seed: int | None = None, policy: Policy | None = None) -> Drivers:
         """The profile's drivers for one run; the caller closes them (:meth:`Drivers.close`)."""

@@ -17,7 +17,7 @@ import yaml
 
 from harvest_bt.interrupts import exit_status, signal_name, signal_number, sigterm_as_interrupt
 
-from .common import EXIT_FAULT, EXIT_USAGE, UsageError
+from .common import EXIT_FAULT, EXIT_USAGE, UsageError, add_device_options
 from .detector import add_detector_commands
 
 
@@ -224,6 +224,23 @@ def detector_edit(value: str, profile: Any) -> dict[str, Any]:
     return {"type": "learned", "checkpoint": value}
 
 
+def device_edits(device: str, profile: Any, edits: dict[str, Any] | None = None) -> dict[str, Any]:
+    """``edits`` (the profile config edits so far) with ``--device`` set on the checkpoint policy and
+    the learned detector, where the profile (as edited) has them; checked first (one line)."""
+    from harvest_bt.devices import resolve_device
+
+    try:
+        resolve_device(device)
+    except ValueError as err:
+        raise UsageError(f"--device: {err}") from err
+    edits = dict(edits or {})
+    for key, kind in (("policy", "act"), ("detector", "learned")):
+        entry = dict(edits.get(key, profile.config.get(key)) or {})
+        if entry.get("type", "learned" if key == "detector" else None) == kind:
+            edits[key] = {**entry, "device": device}
+    return edits
+
+
 def _run_config(args: argparse.Namespace, profile: Any) -> dict[str, Any]:
     """The profile config edits of `run`'s --layout, --seed, --policy and --detector."""
     edits: dict[str, Any] = {}
@@ -242,7 +259,7 @@ def _run_config(args: argparse.Namespace, profile: Any) -> dict[str, Any]:
                            else {"type": "act", "checkpoint": args.policy})
     if args.detector is not None:
         edits["detector"] = detector_edit(args.detector, profile)
-    return edits
+    return device_edits(args.device, profile, edits) if args.device is not None else edits
 
 
 def cmd_collect(args: argparse.Namespace) -> int:
@@ -321,7 +338,8 @@ def cmd_train_policy(args: argparse.Namespace) -> int:
                            steps=args.steps, batch_size=args.batch_size, seed=args.seed,
                            save_every=args.save_every, resume=args.resume, progress=True,
                            hold_after_end=not args.mask_padding, lr=args.lr,
-                           action_frame=args.action_frame, augment=args.augment, init_from=args.init_from)
+                           action_frame=args.action_frame, augment=args.augment, init_from=args.init_from,
+                           device=args.device, amp=args.amp, compile=args.compile, num_workers=args.num_workers)
     except (FileExistsError, FileNotFoundError, ValueError) as err:
         raise UsageError(str(err)) from err
     print(report.summary())
@@ -368,6 +386,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         profile = load_profile(args.profile)
         if args.detector is not None:
             profile = profile.with_config({"detector": detector_edit(args.detector, profile)})
+        if args.device is not None:
+            profile = profile.with_config(device_edits(args.device, profile))
         report = evaluate(methods, Path(args.out), cases=args.cases, seed=seeds[0] if len(seeds) == 1 else seeds,
                           tree=args.tree, progress=True, trees=args.trees, layouts=parse_layouts(args.layouts),
                           queries=args.queries, profile=profile, workers=worker_count(args), address=args.address)
@@ -458,6 +478,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a tree parameter")
     p.add_argument("--max-ticks", type=int, default=200_000)
     p.add_argument("-v", "--verbose", action="store_true")
+    add_device_options(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("collect", help="record demonstrations with the scripted demonstrator or a teleoperator "
@@ -538,6 +559,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--init-from", metavar="CHECKPOINT",
                    help="fine-tune: start a new run from this checkpoint's weights, config and normalisation "
                         "(e.g. on demonstrations merged with recovery demonstrations); pair with a low --lr")
+    add_device_options(p, training=True, loader=True)
     p.set_defaults(func=cmd_train_policy)
 
     p = sub.add_parser("export-policy", help="write a compact (fp16) copy of a policy checkpoint, for shipping")
@@ -567,6 +589,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also log every policy query beside the scripted demonstrator's chunk from the same state "
                         "(METHOD/queries.jsonl) and each method's lateral gain (eval.json)")
     add_worker_options(p, "episodes")
+    add_device_options(p)
     p.set_defaults(func=cmd_eval)
     add_detector_commands(sub)
     return parser

@@ -1,8 +1,27 @@
-"""What every `harvest-bt` command shares: the one-line usage error and the exit codes."""
+"""What every `harvest-bt` command shares: the one-line usage error, the exit codes and the device options."""
 
 from __future__ import annotations
 
+import argparse
+
+from harvest_bt.devices import AMP_CHOICES, DEVICE_CHOICES
+
 EXIT_FAULT, EXIT_USAGE = 1, 2
+
+
+def add_device_options(p: argparse.ArgumentParser, training: bool = False, loader: bool = False) -> None:
+    """``--device``; for training also ``--amp``, and with ``loader`` ``--compile`` and ``--num-workers``
+    (docs/design.md §8.4)."""
+    p.add_argument("--device", default="auto" if training else None, metavar=DEVICE_CHOICES,
+                   help="where the models run: auto (CUDA, then MPS, then the CPU), cpu, cuda, cuda:N, mps (default: "
+                        + ("auto)" if training else "the profile's policy and detector device, else auto)"))
+    if training:
+        p.add_argument("--amp", choices=AMP_CHOICES, default="off",
+                       help="mixed precision on CUDA: bf16, or fp16 with a gradient scaler (default off: fp32)")
+    if loader:
+        p.add_argument("--compile", action="store_true", help="torch.compile the model's forward pass")
+        p.add_argument("--num-workers", type=int, default=None, metavar="N",
+                       help="DataLoader workers (default: 0 on the CPU, up to 4 on an accelerator)")
 
 
 class UsageError(Exception):

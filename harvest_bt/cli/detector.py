@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .common import EXIT_FAULT, UsageError
+from .common import EXIT_FAULT, UsageError, add_device_options
 
 
 def cmd_render_frames(args: argparse.Namespace) -> int:
@@ -49,14 +49,16 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
                                save_every=args.save_every, eval_every=args.eval_every, seed=args.seed)
         result = train_detector(args.coco, args.images, args.out, config=config_for(args.backbone), options=options,
                                 val=args.val, val_images=args.val_images, resume=args.resume, init_from=args.init_from,
-                                allow_missing_keypoints=args.allow_missing_keypoints)
+                                allow_missing_keypoints=args.allow_missing_keypoints, device=args.device,
+                                amp=args.amp)
     except (CocoError, DetectorCheckpointError, FloatingPointError, ValueError) as err:
         raise UsageError(str(err)) from err
     state = "interrupted at" if result["interrupted"] else "finished at"
     val = result["val"]
     figures = "" if not val else (f"; validation: mask AP {val['mask_ap']:.3f}, AP50 {val['mask_ap50']:.3f}, "
                                   f"harvest point {val['hp_error_px_median'] if val['hp_error_px_median'] is not None else float('nan'):.1f} px")
-    print(f"train-detector {state} step {result['step']}/{result['steps']} ({result['wall_s']:.0f} s){figures}; "
+    print(f"train-detector on {result['device']}{'' if result['amp'] == 'off' else ', ' + result['amp']} {state} "
+          f"step {result['step']}/{result['steps']} ({result['wall_s']:.0f} s){figures}; "
           f"checkpoints in {args.out}/ (best/, model/, state.pt)")
     return 130 if result["interrupted"] else 0
 
@@ -134,6 +136,7 @@ def add_detector_commands(sub) -> None:
                         "(e.g. torchvision's COCO Mask R-CNN .pth); nothing is downloaded")
     p.add_argument("--allow-missing-keypoints", action="store_true",
                    help="keep fruits without a harvest_point keypoint for the mask and box losses only")
+    add_device_options(p, training=True)
     p.set_defaults(func=cmd_train_detector)
 
     p = sub.add_parser("export-detector", help="write a compact (fp16) copy of a detector checkpoint, for shipping")

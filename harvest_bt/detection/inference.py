@@ -40,9 +40,10 @@ def to_detections(output: dict[str, Any], mask_threshold: float = 0.5, min_pixel
 
 
 def predict(model, rgb: np.ndarray, mask_threshold: float = 0.5, min_pixels: int = 1) -> list[Detection]:
-    """Run ``model`` (eval mode) on one uint8 RGB frame."""
+    """Run ``model`` (eval mode) on one uint8 RGB frame, on the device its weights are on."""
     import torch
 
+    device = next(model.parameters()).device
     with torch.inference_mode():
-        output = model([image_tensor(rgb)])[0]
+        output = model([image_tensor(rgb).to(device)])[0]
     return to_detections(output, mask_threshold, min_pixels)

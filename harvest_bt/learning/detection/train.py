@@ -31,7 +31,9 @@ from typing import Any
 
 from harvest_bt.detection.checkpoints import DetectorCheckpointError, load_detector, save_detector
 from harvest_bt.detection.model import DetectorConfig, build_model
+from harvest_bt.devices import check_amp, describe_device, resolve_device
 from harvest_bt.interrupts import interrupts_deferred, sigterm_as_interrupt
+from harvest_bt.learning.training.precision import Precision
 
 from .coco import CocoSet, load_coco
 from .data import BatchOrder, batches
@@ -91,12 +93,17 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
                    val: str | Path | None = None, val_images: str | Path | None = None, resume: bool = False,
                    init_from: str | Path | None = None, allow_missing_keypoints: bool = False,
                    progress: bool = True, threads: int | None = None,
-                   on_step: Callable[[int], None] | None = None) -> dict[str, Any]:
+                   on_step: Callable[[int], None] | None = None, device: str | None = "auto",
+                   amp: str | None = None) -> dict[str, Any]:
     """Train (or continue) a run into ``out_dir``; returns its summary (steps, wall time, the last
-    validation figures, whether it was interrupted). ``on_step(step)`` is called after each step
-    (a KeyboardInterrupt raised there stops the run as Ctrl-C does). One-line ValueError/CocoError/
-    DetectorCheckpointError for what cannot start."""
+    validation figures, whether it was interrupted, the device). ``on_step(step)`` is called after
+    each step (a KeyboardInterrupt raised there stops the run as Ctrl-C does). ``device`` and ``amp``
+    as for the policy (:mod:`harvest_bt.devices`, :mod:`harvest_bt.learning.training.precision`); a
+    resume may change them. One-line ValueError/CocoError/DetectorCheckpointError for what cannot start."""
     import torch
+
+    device = resolve_device(device)
+    amp = check_amp(amp, device)
 
     out = Path(out_dir)
     opts = options or TrainOptions()
@@ -112,7 +119,7 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
     cfg = DetectorConfig.from_dict(state["run"]["config"])
     torch.set_num_threads(int(threads or os.cpu_count() or 1))
     torch.manual_seed(opts.seed)  # the initial weights and the samplers' draws are the seed's
-    model = build_model(cfg)
+    model = build_model(cfg).to(device)
     init_note = None
     if state.get("model") is not None:
         model.load_state_dict(state["model"])
@@ -129,9 +136,10 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
     with (out / LOG_FILE).open("a", encoding="utf-8") as log:
         if init_note:
             log.write(json.dumps({"event": "init", **init_note}) + "\n")
+        log.write(json.dumps({"event": "session", "step": step, "device": describe_device(device), "amp": amp}) + "\n")
         result = _loop(model, optimizer, order, train_set, val_set, opts, cfg, out, log, step, best, progress, run,
-                       on_step)
-    return result
+                       on_step, Precision(amp, device))
+    return {**result, "device": describe_device(device), "amp": amp}
 
 
 def _run_record(train_set: CocoSet, val_set: CocoSet | None, config: DetectorConfig | None, opts: TrainOptions,
@@ -218,7 +226,7 @@ def init_weights(model, source: str | Path) -> dict[str, Any]:
 
 def _loop(model, optimizer, order: BatchOrder, train_set: CocoSet, val_set: CocoSet | None, opts: TrainOptions,
           cfg: DetectorConfig, out: Path, log, step: int, best: float | None, progress: bool,
-          run: dict[str, Any], on_step: Callable[[int], None] | None) -> dict[str, Any]:
+          run: dict[str, Any], on_step: Callable[[int], None] | None, precision: Precision) -> dict[str, Any]:
     import torch
     from tqdm import tqdm
 
@@ -233,18 +241,19 @@ def _loop(model, optimizer, order: BatchOrder, train_set: CocoSet, val_set: Coco
         with sigterm_as_interrupt():
             while step < opts.steps:
                 images, targets = next(data)
+                if precision.device != "cpu":
+                    images = [image.to(precision.device, non_blocking=True) for image in images]
+                    targets = [{k: v.to(precision.device, non_blocking=True) for k, v in t.items()} for t in targets]
                 for group in optimizer.param_groups:
                     group["lr"] = opts.lr_at(step)
-                losses = model(images, targets)
+                with precision.autocast():
+                    losses = model(images, targets)
                 loss = sum(losses.values())
                 if not torch.isfinite(loss):
                     raise FloatingPointError(f"train-detector: the loss became {float(loss)} at step {step + 1} "
                                              f"({ {k: round(float(v), 3) for k, v in losses.items()} }); "
                                              f"lower --lr or resume from the last save")
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(model.parameters(), opts.clip_norm)
-                optimizer.step()
+                precision.update(loss, optimizer, model.parameters(), opts.clip_norm)
                 step += 1
                 for k, v in losses.items():
                     sums[k] = sums.get(k, 0.0) + float(v.detach())

@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from harvest_bt.devices import check_amp, default_loader_workers, describe_device, resolve_device
 from harvest_bt.policy.action_frames import (DEFAULT_ACTION_FRAME, check_action_frame, read_action_frame,
                                              write_policy_meta)
 from harvest_bt.policy.checkpoints import last_checkpoint, method_of, resolve_pretrained_dir
@@ -54,6 +55,7 @@ from .data import open_dataset
 from .factory import make_config
 from .normalization import training_stats
 from .optim import load_training_state, lerobot_param_groups, make_optimizer, optimizer_steps
+from .precision import Precision
 
 log = logging.getLogger(__name__)
 
@@ -87,10 +89,13 @@ class TrainReport:
     final_loss: float | None
     history: list[dict] = field(default_factory=list)
     checkpoints: list[Path] = field(default_factory=list)
+    device: str = "cpu"      # where the updates ran (describe_device: with the GPU's name)
+    amp: str = "off"
 
     def summary(self) -> str:
         loss = "n/a" if self.final_loss is None else f"{self.final_loss:.4f}"
-        return (f"{self.method}: steps {self.start_step}→{self.step} in {self.seconds:.1f} s "
+        precision = "" if self.amp == "off" else f", {self.amp}"
+        return (f"{self.method} on {self.device}{precision}: steps {self.start_step}→{self.step} in {self.seconds:.1f} s "
                 f"({self.sec_per_step:.3f} s/step), {self.n_params / 1e6:.1f} M params, loss {loss}; "
                 f"checkpoint {self.checkpoint}")
 
@@ -98,10 +103,18 @@ class TrainReport:
 def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: str = "hp-act",
           steps: int = 10_000, batch_size: int = 8, lr: float | None = None, seed: int = 0,
           save_every: int = 1_000, log_every: int = 100, resume: bool = False, progress: bool = True,
-          num_workers: int = 0, min_std: float = 1e-6, fast_chunks: bool = True, hold_after_end: bool = True,
+          num_workers: int | None = None, min_std: float = 1e-6, fast_chunks: bool = True, hold_after_end: bool = True,
           action_frame: str | None = None, augment: bool = False, init_from: str | Path | None = None,
+          device: str | None = "auto", amp: str | None = None, compile: bool = False,
           **config_overrides: Any) -> TrainReport:
-    """Train an ACT policy for ``method`` on the LeRobotDataset at ``dataset_root`` (on CPU).
+    """Train an ACT policy for ``method`` on the LeRobotDataset at ``dataset_root``.
+
+    ``device`` (:func:`~harvest_bt.devices.resolve_device`: ``auto`` picks CUDA, then MPS, then the
+    CPU), ``amp`` (mixed precision on CUDA: "bf16", or "fp16" with a gradient scaler; :mod:`.precision`)
+    and ``compile`` (``torch.compile`` of the policy's forward pass) say where and how the updates
+    run; ``num_workers`` (None: :func:`~harvest_bt.devices.default_loader_workers`, 0 on the CPU)
+    feeds them, with pinned memory on CUDA. The device and precision of every session of the run are
+    recorded in ``harvest_bt_train.json`` (``devices``); a resume may run on another device.
 
     Checkpoints (LeRobot layout, see the module doc) every ``save_every`` steps and after the last;
     losses (loss, l1, kld) every ``log_every`` steps to the tqdm bar, ``OUT/train_log.jsonl`` and the
@@ -133,7 +146,8 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     merge of the original demonstrations and recovery demonstrations
     (:mod:`harvest_bt.learning.collection.handover`). A resume of a run trained on another dataset
     is refused.
-    Deterministic for a seed on CPU as far as torch is (single process data loading by default).
+    Deterministic for a seed on one device as far as torch is (a resume on the same device stays
+    exact); across devices the kernels differ, so runs agree only to rounding (docs/design.md §8.4).
     """
     from lerobot.utils.constants import PRETRAINED_MODEL_DIR
 
@@ -142,9 +156,19 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
         raise FileNotFoundError(f"no LeRobotDataset at {dataset_root} (meta/info.json missing)")
     if steps < 1 or batch_size < 1:
         raise ValueError(f"steps and batch_size must be ≥ 1, got {steps} and {batch_size}")
+    device = resolve_device(device)
+    amp = check_amp(amp, device)
+    if num_workers is None:
+        num_workers = default_loader_workers(device)
     start = _resolve_run(out_dir, dataset_root, resume, init_from, hold_after_end, action_frame, augment)
     run = _prepare(start, dataset_root, repo_id, out_dir, method, steps, batch_size, lr, seed, save_every,
-                   log_every, num_workers, min_std, fast_chunks, config_overrides)
+                   log_every, num_workers, min_std, fast_chunks, config_overrides, device)
+    run.precision = Precision(amp, device)
+    run.cfg.policy.use_amp = amp != "off"  # what train_config.json says of the run
+    if compile:
+        import torch
+
+        run.forward = torch.compile(run.policy.forward)
     _record_settings(run, start, dataset_root, seed, batch_size)
     start_step = run.step
     history, saved, seconds = _train_loop(run, steps, save_every, log_every, progress)
@@ -156,7 +180,8 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
         method=run.method, out_dir=out_dir, checkpoint=last / PRETRAINED_MODEL_DIR, start_step=start_step,
         step=run.step, optimizer_steps=optimizer_steps(run.optimizer), seconds=seconds,
         sec_per_step=seconds / done if done else 0.0, n_params=sum(p.numel() for p in run.policy.parameters()),
-        final_loss=history[-1]["loss"] if history else None, history=history, checkpoints=saved)
+        final_loss=history[-1]["loss"] if history else None, history=history, checkpoints=saved,
+        device=describe_device(device), amp=amp)
 
 
 # -- the run: new, resumed or fine-tuned ---------------------------------------------------------------------
@@ -217,7 +242,7 @@ def _resolve_run(out_dir: Path, dataset_root: Path, resume: bool, init_from: str
 
 
 def _policy_config(start: _Start, method: str, meta: Any, lr: float | None,
-                   config_overrides: dict[str, Any]) -> tuple[Any, str, float | None]:
+                   config_overrides: dict[str, Any], device: str) -> tuple[Any, str, float | None]:
     """(the run's policy config, its method, the lr still to set on a resumed optimiser): the source
     checkpoint's config (a fine-tune's at ``lr`` when given), else :func:`~.factory.make_config`."""
     from lerobot.configs.policies import PreTrainedConfig
@@ -225,11 +250,11 @@ def _policy_config(start: _Start, method: str, meta: Any, lr: float | None,
     source_dir = start.source_dir
     if source_dir is None:
         config = make_config(method, meta, chunk_size=config_overrides.pop("chunk_size", None),
-                             n_action_steps=config_overrides.pop("n_action_steps", None), device="cpu",
+                             n_action_steps=config_overrides.pop("n_action_steps", None), device=device,
                              lr=lr, **config_overrides)
         return config, method, None  # the config has the lr
     config = PreTrainedConfig.from_pretrained(source_dir)
-    config.device = "cpu"
+    config.device = device  # this session's, whatever the checkpoint was trained on
     config.pretrained_path = source_dir
     if start.init_dir is not None and lr is not None:  # a fresh optimizer: every group at lr, as a resume sets it
         if lr <= 0:
@@ -288,11 +313,13 @@ class _Run:
     hold_after_end: bool
     action_frame: str
     step: int = 0
+    precision: Precision | None = None
+    forward: Any = None      # the policy's forward, compiled when asked; None: policy.forward
 
 
 def _prepare(start: _Start, dataset_root: Path, repo_id: str, out_dir: Path, method: str, steps: int,
              batch_size: int, lr: float | None, seed: int, save_every: int, log_every: int, num_workers: int,
-             min_std: float, fast_chunks: bool, config_overrides: dict[str, Any]) -> _Run:
+             min_std: float, fast_chunks: bool, config_overrides: dict[str, Any], device: str = "cpu") -> _Run:
     """Seed, then build the config, the dataset, the policy (the source checkpoint's weights when
     resuming or fine-tuning), its processors (the source's, else with :func:`~.normalization.
     training_stats`), the optimiser (a resume's state restored) and the batches, in the order that
@@ -303,7 +330,7 @@ def _prepare(start: _Start, dataset_root: Path, repo_id: str, out_dir: Path, met
 
     set_seed(seed)
     meta = LeRobotDatasetMetadata(repo_id, root=dataset_root)
-    config, method, lr = _policy_config(start, method, meta, lr, config_overrides)
+    config, method, lr = _policy_config(start, method, meta, lr, config_overrides, device)
     cfg = _train_pipeline_config(config, dataset_root, repo_id, out_dir, steps, batch_size, seed,
                                  save_every, log_every, num_workers, augment=start.augment)
     dataset = open_dataset(repo_id, dataset_root, config, fast_chunks=fast_chunks, action_frame=start.action_frame,
@@ -312,14 +339,14 @@ def _prepare(start: _Start, dataset_root: Path, repo_id: str, out_dir: Path, met
     if start.source_dir is not None:
         preprocessor, postprocessor = make_pre_post_processors(
             config, pretrained_path=str(start.source_dir),
-            preprocessor_overrides={"device_processor": {"device": "cpu"}})
+            preprocessor_overrides={"device_processor": {"device": device}})
     else:
         preprocessor, postprocessor = make_pre_post_processors(
             config, dataset_stats=training_stats(config, dataset, start.action_frame, min_std=min_std))
     optimizer, scheduler, step = _optimizer(cfg, policy, start.resume_dir, lr, steps)
     return _Run(method=method, out_dir=out_dir, cfg=cfg, policy=policy, preprocessor=preprocessor,
                 postprocessor=postprocessor, optimizer=optimizer, scheduler=scheduler,
-                batches=_batches(dataset, config, seed, batch_size, num_workers, step),
+                batches=_batches(dataset, config, seed, batch_size, num_workers, step, pin=device.startswith("cuda")),
                 camera_keys=list(dataset.meta.camera_keys), hold_after_end=start.hold_after_end,
                 action_frame=start.action_frame, step=step)
 
@@ -341,7 +368,8 @@ def _optimizer(cfg: Any, policy: Any, resume_dir: Path | None, lr: float | None,
     return optimizer, scheduler, step
 
 
-def _batches(dataset: Any, config: Any, seed: int, batch_size: int, num_workers: int, step: int) -> Iterator[dict]:
+def _batches(dataset: Any, config: Any, seed: int, batch_size: int, num_workers: int, step: int,
+             pin: bool = False) -> Iterator[dict]:
     """The run's batches without end: LeRobot's episode-aware sampler seeded from the run seed, at the
     position of ``step`` (a resume goes on where the run stopped)."""
     import torch
@@ -358,7 +386,7 @@ def _batches(dataset: Any, config: Any, seed: int, batch_size: int, num_workers:
     # Its own generator: a DataLoader iterator otherwise draws its base seed from the global RNG at
     # every epoch, which would make a resumed run's dropout/VAE noise differ from an uninterrupted one.
     loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, sampler=sampler,
-                                         num_workers=num_workers, drop_last=False,
+                                         num_workers=num_workers, drop_last=False, pin_memory=pin,
                                          generator=torch.Generator().manual_seed(seed))
     return cycle(loader)
 
@@ -376,6 +404,10 @@ def _record_settings(run: _Run, start: _Start, dataset_root: Path, seed: int, ba
     current = sorted({float(g["lr"]) for g in run.optimizer.param_groups})
     if not schedule or schedule[-1]["lr"] != current:
         schedule.append({"from_step": run.step, "lr": current})
+    devices = settings.setdefault("devices", [])
+    here = {"device": run.cfg.policy.device, "amp": run.precision.amp if run.precision else "off"}
+    if not devices or {k: devices[-1][k] for k in here} != here:
+        devices.append({"from_step": run.step, **here})
     settings_path.write_text(json.dumps(settings, indent=1))
 
 
@@ -433,13 +465,11 @@ def _step(run: _Run) -> tuple[float, float, float]:
     if run.hold_after_end and "action_is_pad" in batch:
         batch["action_is_pad"] = torch.zeros_like(batch["action_is_pad"])
     batch = run.preprocessor(batch)
-    loss, out = run.policy.forward(batch)
+    precision = run.precision or Precision("off", "cpu")
+    with precision.autocast():
+        loss, out = (run.forward or run.policy.forward)(batch)
     out = out or {}  # diffusion returns (loss, None)
-    loss.backward()
-    grad_clip = run.cfg.optimizer.grad_clip_norm
-    torch.nn.utils.clip_grad_norm_(run.policy.parameters(), grad_clip if grad_clip > 0 else float("inf"))
-    run.optimizer.step()
-    run.optimizer.zero_grad()
+    precision.update(loss, run.optimizer, run.policy.parameters(), run.cfg.optimizer.grad_clip_norm)
     if run.scheduler is not None:
         run.scheduler.step()
     run.step += 1
