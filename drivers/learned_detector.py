@@ -71,8 +71,7 @@ class LearnedDetector:
 
     @property
     def name(self) -> str:
-        on = "" if self.device == "cpu" else f", {self.device}"
-        return f"learned ({self.checkpoint}, {self.config.backbone}{on})"
+        return f"learned ({self.checkpoint}, {self.config.backbone}, {self.device})"
 
     def detect(self, frame: RGBDFrame) -> list[Detection]:
         if not check_frame(frame):

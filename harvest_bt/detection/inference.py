@@ -43,7 +43,9 @@ def predict(model, rgb: np.ndarray, mask_threshold: float = 0.5, min_pixels: int
     """Run ``model`` (eval mode) on one uint8 RGB frame, on the device its weights are on."""
     import torch
 
-    device = next(model.parameters()).device
+    parameters = getattr(model, "parameters", None)
+    first = next(iter(parameters()), None) if parameters is not None else None
+    device = first.device if first is not None else "cpu"  # a stand-in model without weights: the CPU
     with torch.inference_mode():
         output = model([image_tensor(rgb).to(device)])[0]
     return to_detections(output, mask_threshold, min_pixels)

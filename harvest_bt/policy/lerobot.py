@@ -87,8 +87,7 @@ class LeRobotPolicy:
         unknown = set(config.input_features) - {IMAGE_KEY, MASK_KEY, STATE_KEY, ENV_KEY}
         if unknown:
             raise ValueError(f"checkpoint {checkpoint} has inputs this driver cannot form: {sorted(unknown)}")
-        on = "" if device == "cpu" else f", {device}"
-        self.name = f"{self.method} ({SUPPORTED_TYPES.get(self.policy_type, self.policy_type)}, {self.checkpoint}{on})"
+        self.name = f"{self.method} ({SUPPORTED_TYPES.get(self.policy_type, self.policy_type)}, {self.checkpoint}, {device})"
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str = "cpu", seed: int = 0) -> "LeRobotPolicy":

@@ -36,7 +36,7 @@ def test_lerobot_policy_predicts_a_full_chunk_from_a_full_resolution_frame(run):
 
     policy = LeRobotPolicy.from_checkpoint(run.out_dir)  # the run dir: its checkpoints/last
     assert isinstance(policy, Policy)
-    assert policy.name == f"hp-act (ACT, {run.checkpoint})"
+    assert policy.name == f"hp-act (ACT, {run.checkpoint}, cpu)"
     assert policy.image_shape == DEFAULT_IMAGE_SHAPE and policy.uses_env_state and policy.chunk_size == 100
     assert policy.action_frame == "chunk" and not policy.uses_masks
     policy.reset()

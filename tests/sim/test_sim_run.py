@@ -56,7 +56,7 @@ def test_the_readme_run_sees_with_the_shipped_learned_detector(tmp_path, capsys)
     assert load_profile("sim").config["detector"] == {"type": "learned", "checkpoint": "shipped:hp-detector"}
     assert main(["run", "harvest", "--set", "max_attempts=1", "--out", str(tmp_path)]) == 0
     printed = capsys.readouterr().out
-    assert "detector: learned (shipped:hp-detector, mobilenet_v3_large_fpn) (LearnedDetector)" in printed
+    assert "detector: learned (shipped:hp-detector, mobilenet_v3_large_fpn, cpu) (LearnedDetector)" in printed
     [attempt] = json.loads((tmp_path / "attempts.json").read_text())
     assert attempt["fruit_id"] is not None and attempt["approach"], attempt
     assert len(list((tmp_path / "overlays").glob("query_*.png"))) >= 1
