@@ -89,14 +89,7 @@ def detector_steps_per_s(device: str, amp: str, steps: int) -> float:
             loss = sum(model(images, targets).values())
         precision.update(loss, optimizer, model.parameters(), 10.0)
 
-    for _ in range(3):
-        one()
-    _sync(device)
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        one()
-    _sync(device)
-    return steps / (time.perf_counter() - t0)
+    return 1.0 / _timed(one, steps, device)
 
 
 def inference_ms(device: str, repeats: int = 20) -> tuple[float, float]:
@@ -109,17 +102,20 @@ def inference_ms(device: str, repeats: int = 20) -> tuple[float, float]:
     detector = LearnedDetector("shipped:hp-detector", device=device)
     frame = RGBDFrame(rgb=rgb, depth=np.full((480, 640), 0.5, np.float32), K=np.eye(3))
     x_t, e_t = np.array([0.35, 0, 0.55, 0, 1.571, 0, 1]), np.array([0.25, 0, -0.05, 0.6, 0, 0.5, 1, 0.9])
-    out = []
-    for call in (lambda: policy.predict(rgb, x_t, e_t), lambda: detector.detect(frame)):
-        for _ in range(3):
-            call()
-        _sync(device)
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            call()
-        _sync(device)
-        out.append((time.perf_counter() - t0) / repeats * 1e3)
-    return out[0], out[1]
+    return (_timed(lambda: policy.predict(rgb, x_t, e_t), repeats, device) * 1e3,
+            _timed(lambda: detector.detect(frame), repeats, device) * 1e3)
+
+
+def _timed(call, repeats: int, device: str) -> float:
+    """Seconds per call after 3 warm-up calls (the device synchronised before and after)."""
+    for _ in range(3):
+        call()
+    _sync(device)
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        call()
+    _sync(device)
+    return (time.perf_counter() - t0) / repeats
 
 
 def _sync(device: str) -> None:

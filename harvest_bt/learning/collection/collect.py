@@ -54,7 +54,7 @@ Interrupting (Ctrl-C, SIGTERM) loses only the episode in progress: the dataset i
 :func:`collect` returns with ``interrupted=True``; ``collect(..., resume=True)`` (the default)
 re-opens it and goes on where it stopped.
 
-At ~560 lines this module is over the house's 500: the options, one try and the loop over tries
+At ~600 lines this module is over the house's 500: the options, one try and the loop over tries
 are read together (a try's outcome is what the loop logs and keeps); the dataset on disk is
 :mod:`.dataset`, the signal handling :mod:`harvest_bt.interrupts`, the tries on Ray workers
 :mod:`.parallel`.
@@ -83,6 +83,7 @@ from harvest_bt.session import Session
 from .dataset import LOG_FILE, open_collection, write_checkpoint
 from .encoder import quiet_video_encoder
 from .recorder import DemoRecorder
+from .teleop import teleop_identity
 from .schema import FPS, REPO_ID, TASK, USE_VIDEOS
 
 log = logging.getLogger("harvest_bt.collect")
@@ -371,11 +372,7 @@ def _settings(seed: int, options: dict[str, Any]) -> dict[str, Any]:
     if settings["teleop"] is not None:
         from .teleop import check_teleop
 
-        settings["teleop"] = check_teleop(settings["teleop"])
-        if settings["learner"] is not None or offset is not None:
-            raise ValueError("teleop and a learner or offset: one source of actions per collection")
-        if (workers or 1) > 1 or settings["address"] is not None:
-            raise ValueError("teleoperated collection runs in one process (one operator, one device): no workers")
+        settings["teleop"] = check_teleop(settings["teleop"], settings)
     return settings
 
 
@@ -395,7 +392,7 @@ def _identity(settings: dict[str, Any]) -> dict[str, Any]:
             "image_shape": list(settings["image_shape"]), "use_videos": bool(settings["use_videos"]),
             "masks": bool(settings["masks"]),
             "fps": FPS, "task": TASK, "demonstrator": settings.get("demonstrator"), **_learner_identity(settings),
-            **_teleop_identity(settings),
+            **({"teleop": teleop_identity(settings["teleop"])} if settings["teleop"] is not None else {}),
             **_layouts_identity(settings), **_detector_identity(settings),
             **({"attempts": settings["attempts"]} if settings["attempts"] > 1 else {})}
 
@@ -415,13 +412,6 @@ def _layouts_identity(settings: dict[str, Any]) -> dict[str, Any]:
     if settings["layouts"] == "fixed":
         return {}
     return {"layouts": settings["layouts"], "canopy": json.loads(json.dumps(MIXED_CANOPY))}
-
-
-def _teleop_identity(settings: dict[str, Any]) -> dict[str, Any]:
-    """The teleoperator type and its mapping (not its connection: a resume may find it on another port)."""
-    if settings["teleop"] is None:
-        return {}
-    return {"teleop": {k: v for k, v in settings["teleop"].items() if k != "config"}}
 
 
 def _learner_identity(settings: dict[str, Any]) -> dict[str, Any]:

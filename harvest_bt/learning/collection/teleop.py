@@ -242,8 +242,14 @@ def default_mapping(kind: str) -> str:
 TELEOP_KEYS = {"type", "config", "mapping", "joints", "unit", "gripper_key", "gripper_range", "step"}
 
 
-def check_teleop(teleop: Mapping[str, Any]) -> dict[str, Any]:
-    """The ``teleop`` option checked (keys, mapping): a dict, or a one-line ValueError."""
+def check_teleop(teleop: Mapping[str, Any], settings: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The ``teleop`` option checked (keys, mapping; against the collection's other ``settings``: no
+    learner or offset, no workers): a dict, or a one-line ValueError."""
+    settings = settings or {}
+    if settings.get("learner") is not None or settings.get("offset") is not None:
+        raise ValueError("teleop and a learner or offset: one source of actions per collection")
+    if (settings.get("workers") or 1) > 1 or settings.get("address") is not None:
+        raise ValueError("teleoperated collection runs in one process (one operator, one device): no workers")
     if not isinstance(teleop, Mapping) or "type" not in teleop:
         raise ValueError(f"teleop must be a mapping with a 'type' (a LeRobot teleoperator type), got {teleop!r}")
     unknown = set(teleop) - TELEOP_KEYS
@@ -253,6 +259,12 @@ def check_teleop(teleop: Mapping[str, Any]) -> dict[str, Any]:
     if checked["mapping"] not in MAPPINGS:
         raise ValueError(f"teleop mapping must be one of {', '.join(MAPPINGS)}, got {checked['mapping']!r}")
     return checked
+
+
+def teleop_identity(teleop: Mapping[str, Any]) -> dict[str, Any]:
+    """What of a checked ``teleop`` a collection's identity holds: the type and the mapping, not the
+    device's connection (a resume may find it on another port)."""
+    return {k: v for k, v in teleop.items() if k != "config"}
 
 
 def teleoperation(device: Any, teleop: Mapping[str, Any], drivers: Any, attempt: Callable[[], int],
