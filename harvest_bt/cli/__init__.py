@@ -331,8 +331,20 @@ def cmd_merge_datasets(args: argparse.Namespace) -> int:
 
 def cmd_train_policy(args: argparse.Namespace) -> int:
     from harvest_bt.learning.collection.schema import REPO_ID
+    from harvest_bt.learning.training.distributed import launch_command, world_size
     from harvest_bt.learning.training.train import train
 
+    if args.gpus is not None and args.gpus > 1 and world_size() == 1:  # data-parallel: accelerate launches us
+        argv = sys.argv[2:] if sys.argv[1:2] == ["train-policy"] else sys.argv[1:]
+        argv = [a for i, a in enumerate(argv) if a != "--gpus" and (i == 0 or argv[i - 1] != "--gpus")]
+        argv = [a for a in argv if not a.startswith("--gpus=")]
+        try:
+            command = launch_command(args.gpus, ["train-policy", *argv])
+        except ValueError as err:
+            raise UsageError(str(err)) from err
+        import subprocess
+
+        return subprocess.call(command)
     try:
         report = train(Path(args.dataset), REPO_ID, Path(args.out), method=args.method,
                            steps=args.steps, batch_size=args.batch_size, seed=args.seed,
@@ -342,7 +354,8 @@ def cmd_train_policy(args: argparse.Namespace) -> int:
                            device=args.device, amp=args.amp, compile=args.compile, num_workers=args.num_workers)
     except (FileExistsError, FileNotFoundError, ValueError) as err:
         raise UsageError(str(err)) from err
-    print(report.summary())
+    if os.environ.get("RANK", "0") == "0":  # one line for a data-parallel run, from its main process
+        print(report.summary())
     return 0
 
 
@@ -560,6 +573,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fine-tune: start a new run from this checkpoint's weights, config and normalisation "
                         "(e.g. on demonstrations merged with recovery demonstrations); pair with a low --lr")
     add_device_options(p, training=True, loader=True)
+    p.add_argument("--gpus", type=int, default=None, metavar="N",
+                   help="data-parallel on N GPUs (accelerate launch; each takes --batch-size, a step sees N times as many)")
     p.set_defaults(func=cmd_train_policy)
 
     p = sub.add_parser("export-policy", help="write a compact (fp16) copy of a policy checkpoint, for shipping")

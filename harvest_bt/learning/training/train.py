@@ -52,6 +52,7 @@ from harvest_bt.policy.action_frames import (DEFAULT_ACTION_FRAME, check_action_
 from harvest_bt.policy.checkpoints import last_checkpoint, method_of, resolve_pretrained_dir
 
 from .data import open_dataset
+from .distributed import DataParallel, world_size
 from .factory import make_config
 from .normalization import training_stats
 from .optim import load_training_state, lerobot_param_groups, make_optimizer, optimizer_steps
@@ -91,10 +92,12 @@ class TrainReport:
     checkpoints: list[Path] = field(default_factory=list)
     device: str = "cpu"      # where the updates ran (describe_device: with the GPU's name)
     amp: str = "off"
+    processes: int = 1       # data-parallel processes (accelerate launch)
 
     def summary(self) -> str:
         loss = "n/a" if self.final_loss is None else f"{self.final_loss:.4f}"
-        precision = "" if self.amp == "off" else f", {self.amp}"
+        precision = ("" if self.amp == "off" else f", {self.amp}") + (
+            "" if self.processes == 1 else f", {self.processes} processes")
         return (f"{self.method} on {self.device}{precision}: steps {self.start_step}→{self.step} in {self.seconds:.1f} s "
                 f"({self.sec_per_step:.3f} s/step), {self.n_params / 1e6:.1f} M params, loss {loss}; "
                 f"checkpoint {self.checkpoint}")
@@ -157,21 +160,27 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     if steps < 1 or batch_size < 1:
         raise ValueError(f"steps and batch_size must be ≥ 1, got {steps} and {batch_size}")
     device = resolve_device(device)
+    parallel = DataParallel(device) if world_size() > 1 else None  # under accelerate launch
+    if parallel is not None:
+        device = parallel.device
     amp = check_amp(amp, device)
     if num_workers is None:
         num_workers = default_loader_workers(device)
     start = _resolve_run(out_dir, dataset_root, resume, init_from, hold_after_end, action_frame, augment)
     run = _prepare(start, dataset_root, repo_id, out_dir, method, steps, batch_size, lr, seed, save_every,
-                   log_every, num_workers, min_std, fast_chunks, config_overrides, device)
+                   log_every, num_workers, min_std, fast_chunks, config_overrides, device, parallel)
     run.precision = Precision(amp, device)
     run.cfg.policy.use_amp = amp != "off"  # what train_config.json says of the run
+    forward = parallel.wrap_model(run.policy) if parallel is not None else run.policy.forward
     if compile:
         import torch
 
-        run.forward = torch.compile(run.policy.forward)
-    _record_settings(run, start, dataset_root, seed, batch_size)
+        forward = torch.compile(forward)
+    run.forward = forward
+    if run.is_main:
+        _record_settings(run, start, dataset_root, seed, batch_size)
     start_step = run.step
-    history, saved, seconds = _train_loop(run, steps, save_every, log_every, progress)
+    history, saved, seconds = _train_loop(run, steps, save_every, log_every, progress and run.is_main)
     last = last_checkpoint(out_dir)
     if last is None:  # resumed at or past the final step with nothing new to save
         raise RuntimeError(f"no checkpoint in {out_dir}")
@@ -181,7 +190,7 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
         step=run.step, optimizer_steps=optimizer_steps(run.optimizer), seconds=seconds,
         sec_per_step=seconds / done if done else 0.0, n_params=sum(p.numel() for p in run.policy.parameters()),
         final_loss=history[-1]["loss"] if history else None, history=history, checkpoints=saved,
-        device=describe_device(device), amp=amp)
+        device=describe_device(device), amp=amp, processes=parallel.processes if parallel is not None else 1)
 
 
 # -- the run: new, resumed or fine-tuned ---------------------------------------------------------------------
@@ -314,12 +323,19 @@ class _Run:
     action_frame: str
     step: int = 0
     precision: Precision | None = None
-    forward: Any = None      # the policy's forward, compiled when asked; None: policy.forward
+    forward: Any = None      # the policy's forward (behind DDP, compiled when asked); None: policy.forward
+    parallel: DataParallel | None = None
+
+    @property
+    def is_main(self) -> bool:
+        """The process that logs and writes (the only one, unless data-parallel)."""
+        return self.parallel is None or self.parallel.is_main
 
 
 def _prepare(start: _Start, dataset_root: Path, repo_id: str, out_dir: Path, method: str, steps: int,
              batch_size: int, lr: float | None, seed: int, save_every: int, log_every: int, num_workers: int,
-             min_std: float, fast_chunks: bool, config_overrides: dict[str, Any], device: str = "cpu") -> _Run:
+             min_std: float, fast_chunks: bool, config_overrides: dict[str, Any], device: str = "cpu",
+             parallel: DataParallel | None = None) -> _Run:
     """Seed, then build the config, the dataset, the policy (the source checkpoint's weights when
     resuming or fine-tuning), its processors (the source's, else with :func:`~.normalization.
     training_stats`), the optimiser (a resume's state restored) and the batches, in the order that
@@ -346,7 +362,8 @@ def _prepare(start: _Start, dataset_root: Path, repo_id: str, out_dir: Path, met
     optimizer, scheduler, step = _optimizer(cfg, policy, start.resume_dir, lr, steps)
     return _Run(method=method, out_dir=out_dir, cfg=cfg, policy=policy, preprocessor=preprocessor,
                 postprocessor=postprocessor, optimizer=optimizer, scheduler=scheduler,
-                batches=_batches(dataset, config, seed, batch_size, num_workers, step, pin=device.startswith("cuda")),
+                batches=_batches(dataset, config, seed, batch_size, num_workers, step, pin=device.startswith("cuda"),
+                                 parallel=parallel), parallel=parallel,
                 camera_keys=list(dataset.meta.camera_keys), hold_after_end=start.hold_after_end,
                 action_frame=start.action_frame, step=step)
 
@@ -369,7 +386,7 @@ def _optimizer(cfg: Any, policy: Any, resume_dir: Path | None, lr: float | None,
 
 
 def _batches(dataset: Any, config: Any, seed: int, batch_size: int, num_workers: int, step: int,
-             pin: bool = False) -> Iterator[dict]:
+             pin: bool = False, parallel: DataParallel | None = None) -> Iterator[dict]:
     """The run's batches without end: LeRobot's episode-aware sampler seeded from the run seed, at the
     position of ``step`` (a resume goes on where the run stopped)."""
     import torch
@@ -381,14 +398,15 @@ def _batches(dataset: Any, config: Any, seed: int, batch_size: int, num_workers:
         episode_indices_to_use=dataset.episodes, shuffle=True, seed=seed,
         drop_n_last_frames=int(getattr(config, "drop_n_last_frames", 0) or 0),
         absolute_to_relative_idx=dataset.absolute_to_relative_idx)
+    processes = parallel.processes if parallel is not None else 1
     if step > 0:
-        sampler.load_state_dict(compute_sampler_state(step, len(sampler), batch_size, 1))
+        sampler.load_state_dict(compute_sampler_state(step, len(sampler), batch_size, processes))
     # Its own generator: a DataLoader iterator otherwise draws its base seed from the global RNG at
     # every epoch, which would make a resumed run's dropout/VAE noise differ from an uninterrupted one.
     loader = torch.utils.data.DataLoader(dataset, batch_size=batch_size, sampler=sampler,
                                          num_workers=num_workers, drop_last=False, pin_memory=pin,
                                          generator=torch.Generator().manual_seed(seed))
-    return cycle(loader)
+    return cycle(parallel.wrap_loader(loader) if parallel is not None else loader)
 
 
 def _record_settings(run: _Run, start: _Start, dataset_root: Path, seed: int, batch_size: int) -> None:
@@ -442,11 +460,15 @@ def _train_loop(run: _Run, steps: int, save_every: int, log_every: int,
                        "kld": _finite_or_none(a[2]),
                        "elapsed_s": round(time.perf_counter() - t0, 3)}
                 history.append(rec)
-                with log_path.open("a") as f:
-                    f.write(json.dumps(rec) + "\n")
+                if run.is_main:
+                    with log_path.open("a") as f:
+                        f.write(json.dumps(rec) + "\n")
                 window.clear()
             if should_save_checkpoint(run.step, save_every, steps):
-                saved.append(_save_checkpoint(run, steps))
+                if run.is_main:
+                    saved.append(_save_checkpoint(run, steps))
+                if run.parallel is not None:
+                    run.parallel.wait()  # the others go on once the checkpoint is there
                 run.policy.train()
     finally:
         bar.close()
@@ -489,7 +511,8 @@ def _save_checkpoint(run: _Run, steps: int) -> Path:
     with lerobot_param_groups(run.optimizer):  # as lerobot-train saves them, so that it resumes from them
         save_checkpoint(checkpoint_dir=ckpt, step=run.step, cfg=run.cfg, policy=run.policy, optimizer=run.optimizer,
                         scheduler=run.scheduler, preprocessor=run.preprocessor, postprocessor=run.postprocessor,
-                        num_processes=1, batch_size=run.cfg.batch_size)
+                        num_processes=run.parallel.processes if run.parallel is not None else 1,
+                        batch_size=run.cfg.batch_size)
     write_policy_meta(ckpt / PRETRAINED_MODEL_DIR, run.action_frame)
     update_last_checkpoint(ckpt)
     return ckpt
