@@ -373,6 +373,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # as given (train-policy --gpus relaunches it)
     # The application's one process-wide setting: MuJoCo renders headless (EGL, Mesa on a CPU) unless
     # the user chose a GL backend; it must be set before mujoco is first imported.
     os.environ.setdefault("MUJOCO_GL", "egl")

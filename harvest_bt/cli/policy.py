@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from pathlib import Path
 
 from .common import UsageError, add_device_options
@@ -17,11 +16,11 @@ def cmd_train_policy(args: argparse.Namespace) -> int:
     from harvest_bt.learning.training.train import train
 
     if args.gpus is not None and args.gpus > 1 and world_size() == 1:  # data-parallel: accelerate launches us
-        argv = sys.argv[2:] if sys.argv[1:2] == ["train-policy"] else sys.argv[1:]
-        argv = [a for i, a in enumerate(argv) if a != "--gpus" and (i == 0 or argv[i - 1] != "--gpus")]
-        argv = [a for a in argv if not a.startswith("--gpus=")]
+        given = args.argv
+        argv = [a for i, a in enumerate(given)
+                if a != "--gpus" and not a.startswith("--gpus=") and (i == 0 or given[i - 1] != "--gpus")]
         try:
-            command = launch_command(args.gpus, ["train-policy", *argv])
+            command = launch_command(args.gpus, argv)
         except ValueError as err:
             raise UsageError(str(err)) from err
         import subprocess

@@ -3,12 +3,13 @@
 
 The paper records its demonstrations with a leader arm of the follower's design. Here any LeRobot
 teleoperator (``lerobot.teleoperators``: its leader arms, gamepad, keyboard — or one of the user's,
-registered as LeRobot's own are) stands where the policy is: :class:`TeleopPolicy` answers every
-``QueryPolicy`` with one action read from the device, and the collection runs the tree with k = 1, so
-each control period (12 Hz) is one query, one detection and one executed action. Everything else is
-the scripted collection's: e_t comes from the deployed detector → candidates → scheduler → tracking
-pipeline, x_t from the measured pose, and the recorder writes the action as the tree executes it
-into the same LeRobotDataset.
+registered as LeRobot's own are) gives the actions of the policy phase: the tree runs as deployed —
+a query every k actions, e_t held in between — with :class:`HoldChunk` answering the queries, and
+:class:`Teleoperation` replaces each action the tree executes by one read from the device that control
+period (12 Hz). Everything else is the scripted collection's: e_t comes from the deployed detector →
+candidates → scheduler → tracking pipeline, x_t from the measured pose, and the recorder writes the
+action as executed into the same LeRobotDataset. (Querying the device as the policy with k = 1
+would have changed the tree: T_max counts detections, and close views miss often.)
 
 Two mappings from the device's action dict to the tree's action [Δp, Δr, g] (docs/design.md §3):
 

@@ -322,8 +322,8 @@ class _Run:
     hold_after_end: bool
     action_frame: str
     step: int = 0
-    precision: Precision | None = None
-    forward: Any = None      # the policy's forward (behind DDP, compiled when asked); None: policy.forward
+    precision: Precision | None = None   # set by train() before stepping
+    forward: Any = None      # the policy's forward (behind DDP, compiled when asked), set by train()
     parallel: DataParallel | None = None
 
     @property
@@ -423,7 +423,7 @@ def _record_settings(run: _Run, start: _Start, dataset_root: Path, seed: int, ba
     if not schedule or schedule[-1]["lr"] != current:
         schedule.append({"from_step": run.step, "lr": current})
     devices = settings.setdefault("devices", [])
-    here = {"device": run.cfg.policy.device, "amp": run.precision.amp if run.precision else "off"}
+    here = {"device": run.cfg.policy.device, "amp": run.precision.amp}
     if not devices or {k: devices[-1][k] for k in here} != here:
         devices.append({"from_step": run.step, **here})
     settings_path.write_text(json.dumps(settings, indent=1))
@@ -487,11 +487,10 @@ def _step(run: _Run) -> tuple[float, float, float]:
     if run.hold_after_end and "action_is_pad" in batch:
         batch["action_is_pad"] = torch.zeros_like(batch["action_is_pad"])
     batch = run.preprocessor(batch)
-    precision = run.precision or Precision("off", "cpu")
-    with precision.autocast():
-        loss, out = (run.forward or run.policy.forward)(batch)
+    with run.precision.autocast():
+        loss, out = run.forward(batch)
     out = out or {}  # diffusion returns (loss, None)
-    precision.update(loss, run.optimizer, run.policy.parameters(), run.cfg.optimizer.grad_clip_norm)
+    run.precision.update(loss, run.optimizer, run.policy.parameters(), run.cfg.optimizer.grad_clip_norm)
     if run.scheduler is not None:
         run.scheduler.step()
     run.step += 1
