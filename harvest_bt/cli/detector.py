@@ -46,8 +46,9 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
     try:
         defaults = TrainOptions()
         options = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr if args.lr is not None else defaults.lr,
+                               warmup=args.warmup if args.warmup is not None else defaults.warmup,
                                save_every=args.save_every, eval_every=args.eval_every, seed=args.seed)
-        result = train_detector(args.coco, args.images, args.out, config=config_for(args.backbone), options=options,
+        result = train_detector(args.coco, args.images, args.out, config=_network_config(args), options=options,
                                 val=args.val, val_images=args.val_images, resume=args.resume, init_from=args.init_from,
                                 allow_missing_keypoints=args.allow_missing_keypoints, device=args.device,
                                 amp=args.amp)
@@ -61,6 +62,33 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
           f"step {result['step']}/{result['steps']} ({result['wall_s']:.0f} s){figures}; "
           f"checkpoints in {args.out}/ (best/, model/, state.pt)")
     return 130 if result["interrupted"] else 0
+
+
+def _network_config(args: argparse.Namespace):
+    """The network to train: ``--backbone``'s recipe at ``--input-size``; None on a ``--resume`` that
+    names neither (the run's own config is used)."""
+    from dataclasses import replace
+
+    from harvest_bt.detection.model import DEFAULT_BACKBONE, config_for
+
+    if args.resume and args.backbone is None and args.input_size is None:
+        return None
+    config = config_for(args.backbone or DEFAULT_BACKBONE)
+    if args.input_size is not None:
+        width, height = _input_size(args.input_size)
+        config = replace(config, min_size=height, max_size=width)
+    return config
+
+
+def _input_size(text: str) -> tuple[int, int]:
+    """``--input-size WxH`` → (W, H): the network's input resolution; a UsageError otherwise."""
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise UsageError(f"--input-size: expected WIDTHxHEIGHT (e.g. 640x480), got {text!r}") from None
+    if not 32 <= height <= width <= 4096:
+        raise UsageError(f"--input-size: expected 32 ≤ height ≤ width ≤ 4096 (landscape, e.g. 640x480), got {text!r}")
+    return width, height
 
 
 def cmd_export_detector(args: argparse.Namespace) -> int:
@@ -121,12 +149,16 @@ def add_detector_commands(sub) -> None:
     p.add_argument("--images", help="folder the file's image names are relative to (default: the file's folder)")
     p.add_argument("--val", help="validation COCO file (other canopies); picks best/")
     p.add_argument("--val-images", help="folder of the validation images (default: the file's folder)")
-    p.add_argument("--backbone", choices=sorted(BACKBONES), default="mobilenet_v3_large_fpn",
-                   help="mobilenet_v3_large_fpn (CPU-sized, shipped), resnet18_fpn, resnet50_fpn (the paper's)")
+    p.add_argument("--backbone", choices=sorted(BACKBONES), default=None,
+                   help="mobilenet_v3_large_fpn (CPU-sized, shipped; the default), resnet18_fpn, resnet50_fpn (the paper's)")
+    p.add_argument("--input-size", metavar="WxH",
+                   help="the resolution the network sees, e.g. 640x480 (default: the backbone's recipe, 320x240 for "
+                        "the CPU-sized ones, 640x480 for resnet50_fpn)")
     p.add_argument("--out", required=True, help="run folder (state.pt, model/, best/, log.jsonl)")
     p.add_argument("--steps", type=int, default=8000)
     p.add_argument("--batch-size", type=int, default=4)
     p.add_argument("--lr", type=float, default=None, help="peak learning rate (default 5e-4)")
+    p.add_argument("--warmup", type=int, default=None, help="steps of linear warm-up to the peak rate (default 300)")
     p.add_argument("--save-every", type=int, default=200, help="steps between saves")
     p.add_argument("--eval-every", type=int, default=1000, help="steps between validations")
     p.add_argument("--seed", type=int, default=0)

@@ -21,6 +21,9 @@ from typing import Any
 CATEGORY = "fruit"
 KEYPOINT = "harvest_point"
 
+#: the backbone ``train-detector`` uses when none is named (the CPU-sized one that ships)
+DEFAULT_BACKBONE = "mobilenet_v3_large_fpn"
+
 #: backbone name → the torchvision network it is built from
 BACKBONES = {
     "resnet50_fpn": "resnet50",        # the paper's
@@ -41,7 +44,7 @@ class DetectorConfig:
     ``anchor_sizes``: one per FPN level (px at the network's resolution). ``detections_per_image``:
     the most instances kept per frame after NMS; ``score_threshold``: the lowest score kept."""
 
-    backbone: str = "mobilenet_v3_large_fpn"
+    backbone: str = DEFAULT_BACKBONE
     min_size: int = 240
     max_size: int = 320
     mask_channels: int = 128

@@ -4,7 +4,8 @@ from the project's weights, or from weights a user has on disk (docs/design.md Â
 A run's folder ``OUT``:
 
 - ``run.json``: what it trains on and with (dataset files and sizes, the network's config, the options);
-- ``state.pt``: the whole training state at the last save (weights, optimiser, step, RNG, best score),
+- ``state.pt``: the whole training state at the last save (weights, optimiser, step, RNG, best score,
+  the fp16 gradient scaler),
   written atomically every ``save_every`` steps and when the run is stopped (Ctrl-C, SIGTERM);
   ``--resume`` continues from it and repeats exactly what an unbroken run would have done (the batch
   order and the flips are functions of (seed, step), the RNG state is restored);
@@ -99,7 +100,8 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
     validation figures, whether it was interrupted, the device). ``on_step(step)`` is called after
     each step (a KeyboardInterrupt raised there stops the run as Ctrl-C does). ``device`` and ``amp``
     as for the policy (:mod:`harvest_bt.devices`, :mod:`harvest_bt.learning.training.precision`); a
-    resume may change them. One-line ValueError/CocoError/DetectorCheckpointError for what cannot start."""
+    resume may change them. ``config`` None: the backbone's default recipe, or on a resume the run's own.
+    One-line ValueError/CocoError/DetectorCheckpointError for what cannot start."""
     import torch
 
     device = resolve_device(device)
@@ -114,6 +116,8 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
         if shared:
             raise ValueError(f"{val}: shares {len(shared)} canopy layout seed(s) with {coco} (e.g. {min(shared)}); "
                              "train and validation frames must come from different canopies (render them with other --seed)")
+    if config is None and resume:
+        config = _saved_config(out)
     run = _run_record(train_set, val_set, config, opts, init_from)
     state = _start(out, run, resume)
     cfg = DetectorConfig.from_dict(state["run"]["config"])
@@ -137,8 +141,10 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
         if init_note:
             log.write(json.dumps({"event": "init", **init_note}) + "\n")
         log.write(json.dumps({"event": "session", "step": step, "device": describe_device(device), "amp": amp}) + "\n")
+        precision = Precision(amp, device)
+        precision.load_state_dict(state.get("scaler"))
         result = _loop(model, optimizer, order, train_set, val_set, opts, cfg, out, log, step, best, progress, run,
-                       on_step, Precision(amp, device))
+                       on_step, precision)
     return {**result, "device": describe_device(device), "amp": amp}
 
 
@@ -150,6 +156,14 @@ def _run_record(train_set: CocoSet, val_set: CocoSet | None, config: DetectorCon
                                                  "fruits": val_set.n_annotations},
             "config": (config or DetectorConfig()).to_dict(), "options": asdict(opts),
             "init_from": None if init_from is None else str(init_from)}
+
+
+def _saved_config(out: Path) -> DetectorConfig | None:
+    """The network config of the run in ``out`` (what a ``--resume`` that names none continues)."""
+    try:
+        return DetectorConfig.from_dict(json.loads((out / RUN_FILE).read_text())["config"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None  # no run there, or an unreadable one: _start says so
 
 
 def _start(out: Path, run: dict[str, Any], resume: bool) -> dict[str, Any]:
@@ -269,12 +283,12 @@ def _loop(model, optimizer, order: BatchOrder, train_set: CocoSet, val_set: Coco
                 if val_set is not None and (step % opts.eval_every == 0 or step == opts.steps):
                     last_val, best = _validate(model, val_set, opts, cfg, out, log, step, best, run)
                 if step % opts.save_every == 0 or step == opts.steps:
-                    _save(model, optimizer, cfg, out, step, best, run, last_final=(val_set is None))
+                    _save(model, optimizer, precision, cfg, out, step, best, run, last_final=(val_set is None))
                 if on_step is not None:
                     on_step(step)
     except KeyboardInterrupt:
         interrupted = True
-        _save(model, optimizer, cfg, out, step, best, run, last_final=(val_set is None))
+        _save(model, optimizer, precision, cfg, out, step, best, run, last_final=(val_set is None))
     finally:
         data.close()
         bar.close()
@@ -308,15 +322,15 @@ def _training_meta(run: dict[str, Any], step: int, val: dict[str, Any] | None = 
             "init_from": run["init_from"], "val_figures": val}
 
 
-def _save(model, optimizer, cfg: DetectorConfig, out: Path, step: int, best: float | None, run: dict[str, Any],
-          last_final: bool) -> None:
-    """``state.pt`` and ``model/`` (and ``best/`` when there is no validation), atomically, with
-    Ctrl-C held until they are written."""
+def _save(model, optimizer, precision: Precision, cfg: DetectorConfig, out: Path, step: int, best: float | None,
+          run: dict[str, Any], last_final: bool) -> None:
+    """``state.pt`` (with the fp16 gradient scaler's state, if any) and ``model/`` (and ``best/`` when
+    there is no validation), atomically, with Ctrl-C held until they are written."""
     import torch
 
     with interrupts_deferred():
         state = {"run": run, "step": step, "best": best, "model": model.state_dict(),
-                 "optimizer": optimizer.state_dict(), "rng": torch.get_rng_state()}
+                 "optimizer": optimizer.state_dict(), "rng": torch.get_rng_state(), "scaler": precision.state_dict()}
         tmp = out / (STATE_FILE + ".tmp")
         torch.save(state, tmp)
         tmp.replace(out / STATE_FILE)

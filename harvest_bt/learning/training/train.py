@@ -170,6 +170,10 @@ def train(dataset_root: str | Path, repo_id: str, out_dir: str | Path, method: s
     run = _prepare(start, dataset_root, repo_id, out_dir, method, steps, batch_size, lr, seed, save_every,
                    log_every, num_workers, min_std, fast_chunks, config_overrides, device, parallel)
     run.precision = Precision(amp, device)
+    if start.resume_dir is not None:
+        from lerobot.utils.constants import TRAINING_STATE_DIR
+
+        run.precision.load(start.resume_dir / TRAINING_STATE_DIR)
     run.cfg.policy.use_amp = amp != "off"  # what train_config.json says of the run
     forward = parallel.wrap_model(run.policy) if parallel is not None else run.policy.forward
     if compile:
@@ -504,7 +508,7 @@ def _save_checkpoint(run: _Run, steps: int) -> Path:
     """LeRobot's checkpoint of the run at its step, with the action frame beside the config
     (:func:`~harvest_bt.policy.action_frames.write_policy_meta`); ``checkpoints/last`` points to it."""
     from lerobot.common.train_utils import get_step_checkpoint_dir, save_checkpoint, update_last_checkpoint
-    from lerobot.utils.constants import PRETRAINED_MODEL_DIR
+    from lerobot.utils.constants import PRETRAINED_MODEL_DIR, TRAINING_STATE_DIR
 
     ckpt = get_step_checkpoint_dir(run.out_dir, steps, run.step)
     with lerobot_param_groups(run.optimizer):  # as lerobot-train saves them, so that it resumes from them
@@ -513,6 +517,8 @@ def _save_checkpoint(run: _Run, steps: int) -> Path:
                         num_processes=run.parallel.processes if run.parallel is not None else 1,
                         batch_size=run.cfg.batch_size)
     write_policy_meta(ckpt / PRETRAINED_MODEL_DIR, run.action_frame)
+    if run.is_main:
+        run.precision.save(ckpt / TRAINING_STATE_DIR)
     update_last_checkpoint(ckpt)
     return ckpt
 

@@ -65,3 +65,24 @@ def test_bad_input_is_one_line_exit_2(tmp_path, sets, capsys):
                      "takes no --detector")
     _one_line_exit_2(capsys, ["render-frames", "--frames", "0", "--out", str(tmp_path / "f")], "--frames must be ≥ 1")
     _one_line_exit_2(capsys, ["render-frames", "--frames", "2", "--seed", "-1", "--out", str(tmp_path / "f")], "--seed")
+
+
+def test_input_size_sets_the_networks_resolution_and_a_resume_keeps_it(tmp_path, sets, capsys):
+    train, _ = sets
+    out = tmp_path / "run"
+    assert main(["train-detector", "--coco", str(train), "--out", str(out), "--input-size", "160x120", "--steps", "1",
+                 "--batch-size", "2", "--warmup", "1"]) == 0
+    config = json.loads((out / "run.json").read_text())["config"]
+    assert (config["min_size"], config["max_size"], config["backbone"]) == (120, 160, "mobilenet_v3_large_fpn")
+    assert json.loads((out / "run.json").read_text())["options"]["warmup"] == 1
+    # a resume that names no network continues the run's own; naming another one is refused
+    assert main(["train-detector", "--coco", str(train), "--out", str(out), "--resume", "--steps", "2",
+                 "--batch-size", "2", "--warmup", "1"]) == 0
+    assert "finished at step 2/2" in capsys.readouterr().out
+    assert json.loads((out / "model" / "detector.json").read_text())["config"]["min_size"] == 120
+    _one_line_exit_2(capsys, ["train-detector", "--coco", str(train), "--out", str(out), "--resume", "--steps", "3",
+                              "--batch-size", "2", "--warmup", "1", "--input-size", "320x240"],
+                     "another config", "min_size")
+    for bad in ("640", "480x640", "axb", "16x8"):
+        _one_line_exit_2(capsys, ["train-detector", "--coco", str(train), "--out", str(tmp_path / "b"),
+                                  "--input-size", bad], "--input-size", bad)

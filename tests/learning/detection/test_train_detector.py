@@ -118,3 +118,44 @@ def test_torchvision_coco_weights_fit_the_papers_model(tmp_path):
     backbone = [k for k in own if k.startswith("backbone.")]
     assert note["tensors_loaded"] >= len(backbone) + 10
     assert note["tensors_loaded"] < note["tensors_total"]  # the keypoint branch and the 2-class predictors stay
+
+
+def test_the_fp16_scaler_is_saved_and_restored(tmp_path, sets, monkeypatch):
+    """A resumed fp16 run continues from the saved loss scale, not the default: the scaler's state is
+    in state.pt (here a CPU GradScaler stands in, since fp16 training itself needs CUDA)."""
+    from harvest_bt.learning.detection import train as detector_train
+    from harvest_bt.learning.training.precision import Precision
+
+    made = []
+
+    class CpuScaler(Precision):
+        def __init__(self, amp, device):
+            super().__init__("fp16", "cpu")
+            self.dtype = None  # no autocast on the CPU: only the scaler is under test
+            made.append(self)
+
+    monkeypatch.setattr(detector_train, "Precision", CpuScaler)
+    train, _ = sets
+    train_detector(train, None, tmp_path / "run", TINY, TrainOptions(steps=2, **OPTS), progress=False)
+    state_path = tmp_path / "run" / "state.pt"
+    state = torch.load(state_path, weights_only=False)
+    assert state["scaler"]["scale"] == made[0].scaler.get_scale() and state["scaler"]["_growth_tracker"] == 2
+    state["scaler"].update(scale=1024.0, _growth_tracker=7)
+    torch.save(state, state_path)
+    train_detector(train, None, tmp_path / "run", TINY, TrainOptions(steps=3, **OPTS), resume=True, progress=False)
+    resumed = made[1].state_dict()
+    assert resumed["_growth_tracker"] == 8 and resumed["scale"] == 1024.0  # one more step from the saved state
+
+
+def test_precision_state_round_trip(tmp_path):
+    from harvest_bt.learning.training.precision import SCALER_FILE, Precision
+
+    assert Precision("off", "cpu").state_dict() is None and not Precision("off", "cpu").load(tmp_path)
+    fp16 = Precision("fp16", "cpu")
+    fp16.scaler.scale(torch.ones(()))  # the scale exists once a loss was scaled
+    fp16.scaler.update(new_scale=512.0)
+    fp16.save(tmp_path)
+    assert (tmp_path / SCALER_FILE).is_file()
+    again = Precision("fp16", "cpu")
+    assert again.load(tmp_path) and again.scaler.get_scale() == 512.0
+    assert not Precision("bf16", "cpu").load(tmp_path)  # bf16 has no scaler: the saved state is not needed

@@ -242,3 +242,28 @@ def test_fine_tuning_starts_from_a_checkpoints_weights_and_normalisation(dataset
     with pytest.raises(ValueError, match="action frame"):
         train(other, REPO, tmp_path / "stepwise", steps=2, progress=False, init_from=trained.checkpoint,
                   action_frame="step")
+
+
+def test_the_fp16_scaler_is_checkpointed_and_resumed(dataset, tmp_path, monkeypatch):
+    """Each checkpoint's training_state/ holds the fp16 gradient scaler's state and a resume restores
+    it (a CPU GradScaler stands in: fp16 training itself needs CUDA)."""
+    from harvest_bt.learning.training import train as policy_train
+    from harvest_bt.learning.training.precision import SCALER_FILE, Precision
+
+    made = []
+
+    class CpuScaler(Precision):
+        def __init__(self, amp, device):
+            super().__init__("fp16", "cpu")
+            self.dtype = None  # no autocast on the CPU: only the scaler is under test
+            made.append(self)
+
+    monkeypatch.setattr(policy_train, "Precision", CpuScaler)
+    out = tmp_path / "run"
+    train(dataset, REPO, out, steps=2, batch_size=8, save_every=2, log_every=1, progress=False, **TINY)
+    saved = out / "checkpoints" / "000002" / "training_state" / SCALER_FILE
+    state = torch.load(saved, weights_only=True)
+    assert state["_growth_tracker"] == 2
+    torch.save({**state, "scale": 256.0, "_growth_tracker": 5}, saved)
+    train(dataset, REPO, out, steps=3, batch_size=8, save_every=3, log_every=1, progress=False, resume=True)
+    assert made[1].state_dict()["_growth_tracker"] == 6 and made[1].state_dict()["scale"] == 256.0
