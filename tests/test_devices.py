@@ -112,6 +112,8 @@ def test_amp_off_cuda_is_refused_before_anything_is_written(tmp_path):
     ["train-policy", "--dataset", "{ds}", "--out", "{out}", "--device", "cuda"],
     ["train-policy", "--dataset", "{ds}", "--out", "{out}", "--amp", "fp16"],
     ["train-detector", "--coco", "{ds}/coco.json", "--out", "{out}", "--device", "cuda:1"],
+    ["train-policy", "--dataset", "{ds}", "--out", "{out}", "--gpus", "2"],
+    ["train-detector", "--coco", "{ds}/coco.json", "--out", "{out}", "--gpus=2"],
     ["run", "harvest", "--profile", "mock", "--out", "{out}", "--device", "cuda"],
     ["eval", "--methods", "demonstrator", "--out", "{out}", "--device", "mps"],
 ])
@@ -124,5 +126,24 @@ def test_the_commands_refuse_a_missing_device_in_one_line(argv, tmp_path, capsys
     capsys.readouterr()  # the dataset's own progress output
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and ("not available here" in err[0] or "needs a CUDA device" in err[0]), err
+    assert len(err) == 1 and any(m in err[0] for m in ("not available here", "needs a CUDA device", "CUDA device(s)")), err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("command", ["train-policy", "train-detector"])
+def test_gpus_relaunches_the_command_as_given_under_accelerate(command, monkeypatch):
+    """--gpus N runs the same arguments, less --gpus, through ``accelerate launch`` on N GPUs."""
+    import subprocess
+
+    from harvest_bt.learning.training import distributed
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 4)
+    calls = []
+    monkeypatch.setattr(subprocess, "call", lambda cmd: calls.append(cmd) or 0)
+    monkeypatch.setattr(distributed.shutil, "which", lambda name: "/bin/accelerate")
+    source = ["--dataset", "d"] if command == "train-policy" else ["--coco", "c.json"]
+    assert main([command, *source, "--gpus", "3", "--out", "o", "--steps", "5"]) == 0
+    (cmd,) = calls
+    assert cmd[:6] == ["/bin/accelerate", "launch", "--num_processes", "3", "--multi_gpu", cmd[5]]
+    assert cmd[6:] == [command, *source, "--out", "o", "--steps", "5"]

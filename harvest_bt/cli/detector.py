@@ -4,9 +4,10 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
-from .common import EXIT_FAULT, UsageError, add_device_options
+from .common import EXIT_FAULT, UsageError, add_device_options, add_gpus_option, relaunch_data_parallel
 
 
 def cmd_render_frames(args: argparse.Namespace) -> int:
@@ -43,6 +44,9 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
     from harvest_bt.learning.detection.coco import CocoError
     from harvest_bt.learning.detection.train import TrainOptions, train_detector
 
+    launched = relaunch_data_parallel(args)  # --gpus N: accelerate launches this command N times
+    if launched is not None:
+        return launched
     try:
         defaults = TrainOptions()
         options = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr if args.lr is not None else defaults.lr,
@@ -54,11 +58,15 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
                                 amp=args.amp)
     except (CocoError, DetectorCheckpointError, FloatingPointError, ValueError) as err:
         raise UsageError(str(err)) from err
+    if os.environ.get("RANK", "0") != "0":  # a data-parallel run's one line comes from its main process
+        return 130 if result["interrupted"] else 0
     state = "interrupted at" if result["interrupted"] else "finished at"
     val = result["val"]
     figures = "" if not val else (f"; validation: mask AP {val['mask_ap']:.3f}, AP50 {val['mask_ap50']:.3f}, "
                                   f"harvest point {val['hp_error_px_median'] if val['hp_error_px_median'] is not None else float('nan'):.1f} px")
-    print(f"train-detector on {result['device']}{'' if result['amp'] == 'off' else ', ' + result['amp']} {state} "
+    where = result["device"] + ("" if result["amp"] == "off" else ", " + result["amp"]) + (
+        f", {result['processes']} processes" if result["processes"] > 1 else "")
+    print(f"train-detector on {where} {state} "
           f"step {result['step']}/{result['steps']} ({result['wall_s']:.0f} s){figures}; "
           f"checkpoints in {args.out}/ (best/, model/, state.pt)")
     return 130 if result["interrupted"] else 0
@@ -169,6 +177,7 @@ def add_detector_commands(sub) -> None:
     p.add_argument("--allow-missing-keypoints", action="store_true",
                    help="keep fruits without a harvest_point keypoint for the mask and box losses only")
     add_device_options(p, training=True)
+    add_gpus_option(p)
     p.set_defaults(func=cmd_train_detector)
 
     p = sub.add_parser("export-detector", help="write a compact (fp16) copy of a detector checkpoint, for shipping")

@@ -7,25 +7,16 @@ import argparse
 import os
 from pathlib import Path
 
-from .common import UsageError, add_device_options
+from .common import UsageError, add_device_options, add_gpus_option, relaunch_data_parallel
 
 
 def cmd_train_policy(args: argparse.Namespace) -> int:
     from harvest_bt.learning.collection.schema import REPO_ID
-    from harvest_bt.learning.training.distributed import launch_command, world_size
     from harvest_bt.learning.training.train import train
 
-    if args.gpus is not None and args.gpus > 1 and world_size() == 1:  # data-parallel: accelerate launches us
-        given = args.argv
-        argv = [a for i, a in enumerate(given)
-                if a != "--gpus" and not a.startswith("--gpus=") and (i == 0 or given[i - 1] != "--gpus")]
-        try:
-            command = launch_command(args.gpus, argv)
-        except ValueError as err:
-            raise UsageError(str(err)) from err
-        import subprocess
-
-        return subprocess.call(command)
+    launched = relaunch_data_parallel(args)  # --gpus N: accelerate launches this command N times
+    if launched is not None:
+        return launched
     try:
         report = train(Path(args.dataset), REPO_ID, Path(args.out), method=args.method,
                            steps=args.steps, batch_size=args.batch_size, seed=args.seed,
@@ -80,8 +71,7 @@ def add_policy_commands(sub) -> None:
                    help="fine-tune: start a new run from this checkpoint's weights, config and normalisation "
                         "(e.g. on demonstrations merged with recovery demonstrations); pair with a low --lr")
     add_device_options(p, training=True, loader=True)
-    p.add_argument("--gpus", type=int, default=None, metavar="N",
-                   help="data-parallel on N GPUs (accelerate launch; each takes --batch-size, a step sees N times as many)")
+    add_gpus_option(p)
     p.set_defaults(func=cmd_train_policy)
 
     p = sub.add_parser("export-policy", help="write a compact (fp16) copy of a policy checkpoint, for shipping")

@@ -86,19 +86,24 @@ def to_torch(rgb: np.ndarray, target: dict[str, np.ndarray]):
 @dataclass
 class BatchOrder:
     """Which images make batch ``step`` of a run: each epoch a permutation seeded by (seed, epoch),
-    batches taken in turn across epoch boundaries; flips drawn per (seed, step, slot)."""
+    batches taken in turn across epoch boundaries; flips drawn per (seed, step, slot). Data-parallel
+    over ``processes``, a step's batch is ``batch_size × processes`` images and process ``rank`` takes
+    its own ``batch_size`` of them (one process: the whole batch)."""
 
     n_images: int
     batch_size: int
     seed: int
     flip: bool = True
+    processes: int = 1
+    rank: int = 0
 
     def batch(self, step: int) -> list[tuple[int, bool]]:
-        """(image index, flipped) of each sample of batch ``step`` (0-based)."""
+        """(image index, flipped) of each sample of this process's share of batch ``step`` (0-based)."""
         out = []
-        start = step * self.batch_size
-        flips = np.random.default_rng([self.seed, step, 0xF11B]).random(self.batch_size) < 0.5
-        for slot in range(self.batch_size):
+        total = self.batch_size * self.processes
+        start = step * total
+        flips = np.random.default_rng([self.seed, step, 0xF11B]).random(total) < 0.5
+        for slot in range(self.rank * self.batch_size, (self.rank + 1) * self.batch_size):
             epoch, pos = divmod(start + slot, self.n_images)
             order = np.random.default_rng([self.seed, epoch, 0x0DE7]).permutation(self.n_images)
             out.append((int(order[pos]), bool(self.flip and flips[slot])))

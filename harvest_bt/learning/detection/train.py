@@ -14,6 +14,12 @@ A run's folder ``OUT``:
   costs 0.1 of AP); with no validation set ``best/`` is the last;
 - ``log.jsonl``: the losses every ``log_every`` steps and the validation figures every ``eval_every``.
 
+Data-parallel (``train-detector --gpus N``, or under ``accelerate launch``/``torchrun``): every process
+builds the run, DDP (through accelerate, as for the policy: :mod:`harvest_bt.learning.training.distributed`)
+all-reduces the gradients, each process takes its ``batch_size`` share of a step's
+``batch_size × processes`` images (:class:`~.data.BatchOrder`), and the main process alone validates,
+logs and saves. A run resumes only on as many processes as it was trained on.
+
 Schedule: AdamW, a linear warm-up of ``warmup`` steps, then a cosine decay to ``final_lr_fraction``
 of the rate; gradients clipped to norm ``clip_norm``. The warm-up matters: the backbone's BatchNorm
 starts from random statistics (docs/design.md §10).
@@ -34,6 +40,7 @@ from harvest_bt.detection.checkpoints import DetectorCheckpointError, load_detec
 from harvest_bt.detection.model import DetectorConfig, build_model
 from harvest_bt.devices import check_amp, describe_device, resolve_device
 from harvest_bt.interrupts import interrupts_deferred, sigterm_as_interrupt
+from harvest_bt.learning.training.distributed import DataParallel, world_size
 from harvest_bt.learning.training.precision import Precision
 
 from .coco import CocoSet, load_coco
@@ -105,7 +112,11 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
     import torch
 
     device = resolve_device(device)
+    parallel = DataParallel(device, find_unused_parameters=True) if world_size() > 1 else None  # accelerate launch
+    if parallel is not None:
+        device = parallel.device
     amp = check_amp(amp, device)
+    writer = parallel is None or parallel.is_main
 
     out = Path(out_dir)
     opts = options or TrainOptions()
@@ -119,7 +130,8 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
     if config is None and resume:
         config = _saved_config(out)
     run = _run_record(train_set, val_set, config, opts, init_from)
-    state = _start(out, run, resume)
+    processes = 1 if parallel is None else parallel.processes
+    state = _start(out, run, resume, processes, writer)
     cfg = DetectorConfig.from_dict(state["run"]["config"])
     torch.set_num_threads(int(threads or os.cpu_count() or 1))
     torch.manual_seed(opts.seed)  # the initial weights and the samplers' draws are the seed's
@@ -136,16 +148,18 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
     if state.get("rng") is not None:
         torch.set_rng_state(state["rng"])
     step, best = int(state.get("step", 0)), state.get("best")
-    order = BatchOrder(len(train_set.images), opts.batch_size, opts.seed, opts.flip)
-    with (out / LOG_FILE).open("a", encoding="utf-8") as log:
+    order = BatchOrder(len(train_set.images), opts.batch_size, opts.seed, opts.flip, processes,
+                       0 if parallel is None else parallel.rank)
+    with (out / LOG_FILE if writer else Path(os.devnull)).open("a", encoding="utf-8") as log:
         if init_note:
             log.write(json.dumps({"event": "init", **init_note}) + "\n")
-        log.write(json.dumps({"event": "session", "step": step, "device": describe_device(device), "amp": amp}) + "\n")
+        log.write(json.dumps({"event": "session", "step": step, "device": describe_device(device), "amp": amp,
+                              "processes": processes}) + "\n")
         precision = Precision(amp, device)
         precision.load_state_dict(state.get("scaler"))
-        result = _loop(model, optimizer, order, train_set, val_set, opts, cfg, out, log, step, best, progress, run,
-                       on_step, precision)
-    return {**result, "device": describe_device(device), "amp": amp}
+        result = _loop(model, optimizer, order, train_set, val_set, opts, cfg, out, log, step, best,
+                       progress and writer, run, on_step, precision, parallel)
+    return {**result, "device": describe_device(device), "amp": amp, "processes": processes}
 
 
 def _run_record(train_set: CocoSet, val_set: CocoSet | None, config: DetectorConfig | None, opts: TrainOptions,
@@ -166,8 +180,10 @@ def _saved_config(out: Path) -> DetectorConfig | None:
         return None  # no run there, or an unreadable one: _start says so
 
 
-def _start(out: Path, run: dict[str, Any], resume: bool) -> dict[str, Any]:
-    """The state to start from: a fresh one, or the saved one (checked against this call)."""
+def _start(out: Path, run: dict[str, Any], resume: bool, processes: int = 1, writer: bool = True) -> dict[str, Any]:
+    """The state to start from: a fresh one, or the saved one (checked against this call: the same
+    network, data and options but ``steps``, and as many data-parallel processes, since they make the
+    batch). Only the ``writer`` (the main process) creates the run's folder."""
     import torch
 
     if out.exists() and not out.is_dir():
@@ -188,12 +204,16 @@ def _start(out: Path, run: dict[str, Any], resume: bool) -> dict[str, Any]:
         changed = {k for k in run["options"] if k != "steps" and before["options"].get(k) != run["options"][k]}
         if changed:
             raise ValueError(f"--resume: options {sorted(changed)} differ from the run's; only --steps may change")
+        if int(state.get("processes", 1)) != processes:
+            raise ValueError(f"--resume: {out} was trained on {state.get('processes', 1)} data-parallel process(es), "
+                             f"this is {processes} (a step's batch is --batch-size × processes); resume it on as many")
         state["run"] = {**before, "options": run["options"]}
         return state
     if resume and not (out / RUN_FILE).exists():
         raise ValueError(f"--resume: no training run in {out} (no {STATE_FILE})")
-    out.mkdir(parents=True, exist_ok=True)
-    (out / RUN_FILE).write_text(json.dumps(run, indent=2))
+    if writer:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / RUN_FILE).write_text(json.dumps(run, indent=2))
     return {"run": run}
 
 
@@ -240,10 +260,15 @@ def init_weights(model, source: str | Path) -> dict[str, Any]:
 
 def _loop(model, optimizer, order: BatchOrder, train_set: CocoSet, val_set: CocoSet | None, opts: TrainOptions,
           cfg: DetectorConfig, out: Path, log, step: int, best: float | None, progress: bool,
-          run: dict[str, Any], on_step: Callable[[int], None] | None, precision: Precision) -> dict[str, Any]:
+          run: dict[str, Any], on_step: Callable[[int], None] | None, precision: Precision,
+          parallel: DataParallel | None = None) -> dict[str, Any]:
+    """Step to ``opts.steps``; data-parallel, every process steps its share of each batch through DDP
+    and the main one alone validates, logs and saves (the others wait for it)."""
     import torch
     from tqdm import tqdm
 
+    forward = model if parallel is None else parallel.wrap_model(model)
+    writer = parallel is None or parallel.is_main
     model.train()
     bar = tqdm(total=opts.steps, initial=step, desc="train-detector", unit="step", disable=not progress,
                dynamic_ncols=True)
@@ -261,7 +286,7 @@ def _loop(model, optimizer, order: BatchOrder, train_set: CocoSet, val_set: Coco
                 for group in optimizer.param_groups:
                     group["lr"] = opts.lr_at(step)
                 with precision.autocast():
-                    losses = model(images, targets)
+                    losses = forward(images, targets)
                 loss = sum(losses.values())
                 if not torch.isfinite(loss):
                     raise FloatingPointError(f"train-detector: the loss became {float(loss)} at step {step + 1} "
@@ -280,15 +305,21 @@ def _loop(model, optimizer, order: BatchOrder, train_set: CocoSet, val_set: Coco
                                           **means, "wall_s": round(time.perf_counter() - start, 1)}) + "\n")
                     log.flush()
                     sums, counted = {}, 0
-                if val_set is not None and (step % opts.eval_every == 0 or step == opts.steps):
+                validating = val_set is not None and (step % opts.eval_every == 0 or step == opts.steps)
+                saving = step % opts.save_every == 0 or step == opts.steps
+                if validating and writer:
                     last_val, best = _validate(model, val_set, opts, cfg, out, log, step, best, run)
-                if step % opts.save_every == 0 or step == opts.steps:
-                    _save(model, optimizer, precision, cfg, out, step, best, run, last_final=(val_set is None))
+                if saving and writer:
+                    _save(model, optimizer, precision, cfg, out, step, best, run, order.processes,
+                          last_final=(val_set is None))
+                if parallel is not None and (validating or saving):
+                    parallel.wait()  # the others go on once the main process has validated and saved
                 if on_step is not None:
                     on_step(step)
     except KeyboardInterrupt:
         interrupted = True
-        _save(model, optimizer, precision, cfg, out, step, best, run, last_final=(val_set is None))
+        if writer:
+            _save(model, optimizer, precision, cfg, out, step, best, run, order.processes, last_final=(val_set is None))
     finally:
         data.close()
         bar.close()
@@ -323,14 +354,15 @@ def _training_meta(run: dict[str, Any], step: int, val: dict[str, Any] | None = 
 
 
 def _save(model, optimizer, precision: Precision, cfg: DetectorConfig, out: Path, step: int, best: float | None,
-          run: dict[str, Any], last_final: bool) -> None:
+          run: dict[str, Any], processes: int, last_final: bool) -> None:
     """``state.pt`` (with the fp16 gradient scaler's state, if any) and ``model/`` (and ``best/`` when
     there is no validation), atomically, with Ctrl-C held until they are written."""
     import torch
 
     with interrupts_deferred():
         state = {"run": run, "step": step, "best": best, "model": model.state_dict(),
-                 "optimizer": optimizer.state_dict(), "rng": torch.get_rng_state(), "scaler": precision.state_dict()}
+                 "optimizer": optimizer.state_dict(), "rng": torch.get_rng_state(), "scaler": precision.state_dict(),
+                 "processes": processes}
         tmp = out / (STATE_FILE + ".tmp")
         torch.save(state, tmp)
         tmp.replace(out / STATE_FILE)

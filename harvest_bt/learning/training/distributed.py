@@ -1,5 +1,6 @@
 """Data-parallel training over several processes, one per GPU, through accelerate — the library
-LeRobot's own trainer uses for it (docs/design.md §8.4).
+LeRobot's own trainer uses for it (docs/design.md §8.4). The policy's trainer is described here; the
+detector's (``train-detector --gpus N``, :mod:`harvest_bt.learning.detection.train`) works the same way.
 
 A run is data-parallel when it is started by ``accelerate launch`` or ``torchrun`` (``WORLD_SIZE`` > 1),
 e.g. ``accelerate launch --multi_gpu --num_processes 2 $(which harvest-bt) train-policy ...`` or
@@ -27,18 +28,23 @@ def world_size() -> int:
 class DataParallel:
     """accelerate's ``Accelerator`` for this process: its device, rank and the wrapping."""
 
-    def __init__(self, device: str) -> None:
+    def __init__(self, device: str, find_unused_parameters: bool = False) -> None:
         from accelerate import Accelerator
+        from accelerate.utils import DistributedDataParallelKwargs
 
-        self.accelerator = Accelerator(cpu=device == "cpu")
+        # find_unused_parameters: for a model some of whose parameters a batch may leave without a
+        # gradient (the detector's keypoint head on a batch without a labelled harvest point)
+        kwargs = [DistributedDataParallelKwargs(find_unused_parameters=True)] if find_unused_parameters else None
+        self.accelerator = Accelerator(cpu=device == "cpu", kwargs_handlers=kwargs)
         kind = self.accelerator.device.type
         self.device = f"cuda:{self.accelerator.device.index or 0}" if kind == "cuda" else kind
         self.processes = self.accelerator.num_processes
+        self.rank = self.accelerator.process_index
         self.is_main = self.accelerator.is_main_process
 
-    def wrap_model(self, policy: Any) -> Any:
-        """The policy behind DDP (the same parameters): call it instead of ``policy.forward``."""
-        return self.accelerator.prepare_model(policy)
+    def wrap_model(self, model: Any) -> Any:
+        """The model behind DDP (the same parameters): call it instead of ``model`` (or ``policy.forward``)."""
+        return self.accelerator.prepare_model(model)
 
     def wrap_loader(self, loader: Any) -> Any:
         """The DataLoader sharded over the processes (even batches, as LeRobot's resume assumes)."""

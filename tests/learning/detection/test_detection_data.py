@@ -65,3 +65,11 @@ def test_batch_order_is_a_function_of_seed_and_step():
         assert sorted(seen[7 * epoch: 7 * epoch + 7]) == list(range(7))
     assert first != [BatchOrder(7, 3, 5).batch(s) for s in range(7)]
     assert not any(flip for s in range(7) for _, flip in BatchOrder(7, 3, 4, flip=False).batch(s))
+
+
+def test_data_parallel_processes_share_each_batch():
+    """Two processes of batch 3 take, between them, exactly the single-process batch of 6 of each step."""
+    whole = BatchOrder(n_images=7, batch_size=6, seed=4)
+    shares = [BatchOrder(7, 3, 4, processes=2, rank=r) for r in (0, 1)]
+    for step in range(5):
+        assert shares[0].batch(step) + shares[1].batch(step) == whole.batch(step)
