@@ -7,12 +7,15 @@ CPU-only one it measures the CPU rows and says there is no GPU.
 - hp-act: the shipped checkpoint's architecture (ResNet-18 ACT, dim 256, 96×128 input) trained by
   ``train-policy``'s own loop (``harvest_bt.learning.training.train``) on a synthetic LeRobotDataset
   of that shape, batch 8; steps/s after the first 3 steps (warm-up, cuDNN autotuning).
-- detector: the shipped backbone (MobileNetV3-FPN Mask R-CNN with the keypoint head) at 640×480,
-  forward + backward on synthetic images with 3 fruits each, batch 4.
+- detector: the shipped network (its own config: backbone and input size) with the keypoint head,
+  forward + backward on synthetic 640×480 images with 3 fruits each, batch 4.
 - inference: the shipped checkpoints, one chunk from a 480×640 frame; one detection of a frame.
+- multi-GPU, where the machine has two or more: a 2-step data-parallel smoke run of each trainer on
+  2 GPUs (``train-policy --gpus 2`` on the synthetic dataset, ``train-detector --gpus 2`` on 8
+  rendered frames), its exit status and wall time.
 
-Multi-GPU training is not built yet (docs/design.md §8.4), so there is no multi-GPU row. Prints a
-Markdown table (and writes it to ``--out``/bench_gpu.md); the figures go in the README with the GPU named.
+Prints a Markdown table (and writes it to ``--out``/bench_gpu.md); the figures go in the README with
+the GPU named.
 """
 
 from __future__ import annotations
@@ -62,10 +65,11 @@ def policy_steps_per_s(dataset: Path, device: str, amp: str, steps: int, work: P
 
 
 def detector_steps_per_s(device: str, amp: str, steps: int) -> float:
-    from harvest_bt.detection.model import DetectorConfig, build_model
+    from harvest_bt.detection.checkpoints import load_detector
+    from harvest_bt.detection.model import build_model
     from harvest_bt.learning.training.precision import Precision
 
-    model = build_model(DetectorConfig()).to(device).train()
+    model = build_model(load_detector("shipped:hp-detector")[1]).to(device).train()
     optimizer = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=1e-4)
     precision = Precision(amp, device)
     g = torch.Generator().manual_seed(0)
@@ -106,6 +110,27 @@ def inference_ms(device: str, repeats: int = 20) -> tuple[float, float]:
             _timed(lambda: detector.detect(frame), repeats, device) * 1e3)
 
 
+def multi_gpu_smoke(dataset: Path, work: Path) -> list[str]:
+    """Two data-parallel steps of each trainer on 2 GPUs through its ``--gpus 2``: one line each."""
+    import subprocess
+    import sys
+
+    cli = str(Path(sys.executable).parent / "harvest-bt")
+    subprocess.run([cli, "render-frames", "--frames", "8", "--seed", "0", "--out", str(work / "frames")], check=True,
+                   capture_output=True)
+    runs = {"train-policy": ["--dataset", str(dataset), "--out", str(work / "ddp-policy"), "--batch-size", "8"],
+            "train-detector": ["--coco", str(work / "frames" / "coco.json"), "--out", str(work / "ddp-detector"),
+                               "--batch-size", "2"]}
+    lines = []
+    for command, extra in runs.items():
+        t0 = time.perf_counter()
+        done = subprocess.run([cli, command, *extra, "--steps", "2", "--gpus", "2"], capture_output=True, text=True)
+        tail = (done.stdout.strip().splitlines() or done.stderr.strip().splitlines() or [""])[-1]
+        lines.append(f"- `{command} --gpus 2 --steps 2`: exit {done.returncode} in {time.perf_counter() - t0:.0f} s: {tail}")
+        print(lines[-1], flush=True)
+    return lines
+
+
 def _timed(call, repeats: int, device: str) -> float:
     """Seconds per call after 3 warm-up calls (the device synchronised before and after)."""
     for _ in range(3):
@@ -144,12 +169,14 @@ def main() -> None:
             chunk_ms, frame_ms = inference_ms(device)
             rows.append(f"| {describe_device(device)} | {amp} | {policy:.2f} | {detector:.2f} | {chunk_ms:.1f} | {frame_ms:.1f} |")
             print(rows[-1], flush=True)
+        smoke = multi_gpu_smoke(dataset, work) if torch.cuda.is_available() and torch.cuda.device_count() >= 2 else []
     finally:
         shutil.rmtree(work, ignore_errors=True)
     table = "\n".join(["| device | amp | hp-act train steps/s (batch 8) | detector train steps/s (batch 4, 640×480) "
                        "| policy chunk (ms) | detector frame (ms) |", "|---|:-:|:-:|:-:|:-:|:-:|", *rows])
     if gpu == "cpu":
         table += "\n\nNo GPU on this machine: the GPU rows are not measured."
+    table += "\n\n" + ("\n".join(smoke) if smoke else "Fewer than 2 GPUs: no multi-GPU smoke run.")
     print(table)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -147,3 +147,27 @@ def test_gpus_relaunches_the_command_as_given_under_accelerate(command, monkeypa
     (cmd,) = calls
     assert cmd[:6] == ["/bin/accelerate", "launch", "--num_processes", "3", "--multi_gpu", cmd[5]]
     assert cmd[6:] == [command, *source, "--out", "o", "--steps", "5"]
+
+
+@needs_cuda
+@pytest.mark.parametrize("amp", ["off", "bf16", "fp16"])
+def test_both_trainers_step_and_resume_on_cuda(amp, tmp_path):
+    """What the CPU cannot check: the CUDA paths themselves (autocast, the fp16 scaler, pinned batches)."""
+    from harvest_bt.learning.detection.train import TrainOptions, train_detector
+    from harvest_bt.learning.training.train import train
+    from tiny_detector import TINY, write_dataset
+    from tiny_lerobot import REPO, TINY as TINY_ACT, make_dataset
+
+    coco = write_dataset(tmp_path / "frames", n_images=4)
+    opts = dict(batch_size=2, warmup=1, save_every=2, log_every=1, eval_every=100, lr=1e-3)
+    first = train_detector(coco, None, tmp_path / "det", TINY, TrainOptions(steps=2, **opts), progress=False,
+                           device="cuda", amp=amp)
+    again = train_detector(coco, None, tmp_path / "det", TINY, TrainOptions(steps=3, **opts), resume=True,
+                           progress=False, device="cuda", amp=amp)
+    assert first["step"] == 2 and again["step"] == 3 and again["device"].startswith("cuda")
+    scaler = torch.load(tmp_path / "det" / "state.pt", weights_only=False)["scaler"]
+    assert (scaler is not None) == (amp == "fp16")
+    dataset = make_dataset(tmp_path / "ds", episodes=1, frames=8)
+    report = train(dataset, REPO, tmp_path / "policy", steps=2, batch_size=2, save_every=2, log_every=1,
+                   progress=False, device="cuda", amp=amp, **TINY_ACT)
+    assert report.step == 2 and report.device.startswith("cuda")
