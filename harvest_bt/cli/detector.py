@@ -73,15 +73,24 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
 
 
 def _network_config(args: argparse.Namespace):
-    """The network to train: ``--backbone``'s recipe at ``--input-size``; None on a ``--resume`` that
-    names neither (the run's own config is used)."""
+    """The network to train: ``--backbone``'s recipe, or with ``--init-from`` a detector checkpoint and
+    no ``--backbone`` that checkpoint's own network (fine-tuning keeps the network it starts from),
+    at ``--input-size`` when given; None on a ``--resume`` that names none (the run's own is used)."""
     from dataclasses import replace
 
-    from harvest_bt.detection.model import DEFAULT_BACKBONE, config_for
+    from harvest_bt.detection.checkpoints import DetectorCheckpointError, read_meta, resolve_detector
+    from harvest_bt.detection.model import DEFAULT_BACKBONE, DetectorConfig, config_for
 
-    if args.resume and args.backbone is None and args.input_size is None:
-        return None
-    config = config_for(args.backbone or DEFAULT_BACKBONE)
+    config = None
+    if args.backbone is None and args.init_from is not None:
+        try:
+            config = DetectorConfig.from_dict(read_meta(resolve_detector(args.init_from))["config"])
+        except DetectorCheckpointError:
+            config = None  # a weights file, not a checkpoint: the recipe below (train_detector checks the file)
+    if config is None:
+        if args.resume and args.backbone is None and args.input_size is None:
+            return None
+        config = config_for(args.backbone or DEFAULT_BACKBONE)
     if args.input_size is not None:
         width, height = _input_size(args.input_size)
         config = replace(config, min_size=height, max_size=width)
@@ -158,10 +167,11 @@ def add_detector_commands(sub) -> None:
     p.add_argument("--val", help="validation COCO file (other canopies); picks best/")
     p.add_argument("--val-images", help="folder of the validation images (default: the file's folder)")
     p.add_argument("--backbone", choices=sorted(BACKBONES), default=None,
-                   help="mobilenet_v3_large_fpn (CPU-sized, shipped; the default), resnet18_fpn, resnet50_fpn (the paper's)")
+                   help="mobilenet_v3_large_fpn (CPU-sized, shipped; the default, or the --init-from checkpoint's), "
+                        "resnet18_fpn, resnet50_fpn (the paper's)")
     p.add_argument("--input-size", metavar="WxH",
-                   help="the resolution the network sees, e.g. 640x480 (default: the backbone's recipe, 320x240 for "
-                        "the CPU-sized ones, 640x480 for resnet50_fpn)")
+                   help="the resolution the network sees, e.g. 640x480 (default: the --init-from checkpoint's, "
+                        "else the backbone's recipe: 320x240 for the CPU-sized ones, 640x480 for resnet50_fpn)")
     p.add_argument("--out", required=True, help="run folder (state.pt, model/, best/, log.jsonl)")
     p.add_argument("--steps", type=int, default=8000)
     p.add_argument("--batch-size", type=int, default=4)

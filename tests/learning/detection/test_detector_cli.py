@@ -83,6 +83,14 @@ def test_input_size_sets_the_networks_resolution_and_a_resume_keeps_it(tmp_path,
     _one_line_exit_2(capsys, ["train-detector", "--coco", str(train), "--out", str(out), "--resume", "--steps", "3",
                               "--batch-size", "2", "--warmup", "1", "--input-size", "320x240"],
                      "another config", "min_size")
+    # fine-tuning from a checkpoint keeps its network (here 160×120) unless told otherwise
+    assert main(["train-detector", "--coco", str(train), "--out", str(tmp_path / "ft"), "--init-from", str(out),
+                 "--steps", "1", "--batch-size", "2", "--warmup", "1"]) == 0
+    assert json.loads((tmp_path / "ft" / "run.json").read_text())["config"] == config
+    assert main(["train-detector", "--coco", str(train), "--out", str(tmp_path / "ft2"), "--init-from", str(out),
+                 "--input-size", "128x96", "--steps", "1", "--batch-size", "2", "--warmup", "1"]) == 0
+    assert json.loads((tmp_path / "ft2" / "run.json").read_text())["config"] == {**config, "min_size": 96, "max_size": 128}
+    capsys.readouterr()  # the runs' progress bars
     for bad in ("640", "480x640", "axb", "16x8"):
         _one_line_exit_2(capsys, ["train-detector", "--coco", str(train), "--out", str(tmp_path / "b"),
                                   "--input-size", bad], "--input-size", bad)
