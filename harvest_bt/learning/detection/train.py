@@ -132,7 +132,8 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
     run = _run_record(train_set, val_set, config, opts, init_from)
     processes = 1 if parallel is None else parallel.processes
     state = _start(out, run, resume, processes, writer)
-    cfg = DetectorConfig.from_dict(state["run"]["config"])
+    run = state["run"]  # on a resume the run's own record (what it was started from), with this call's steps
+    cfg = DetectorConfig.from_dict(run["config"])
     torch.set_num_threads(int(threads or os.cpu_count() or 1))
     torch.manual_seed(opts.seed)  # the initial weights and the samplers' draws are the seed's
     model = build_model(cfg).to(device)

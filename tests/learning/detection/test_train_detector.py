@@ -102,6 +102,9 @@ def test_init_from_a_checkpoint_or_a_weights_file(tmp_path, sets):
                          progress=False)
     assert run["step"] == 2
     assert json.loads((tmp_path / "ft" / "log.jsonl").read_text().splitlines()[0])["event"] == "init"
+    # a resumed fine-tune still says what it started from
+    train_detector(train, None, tmp_path / "ft", TINY, TrainOptions(steps=3, **OPTS), resume=True, progress=False)
+    assert json.loads((tmp_path / "ft" / "model" / "detector.json").read_text())["training"]["init_from"] == str(tmp_path / "base")
 
 
 def test_torchvision_coco_weights_fit_the_papers_model(tmp_path):
