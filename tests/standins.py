@@ -1,6 +1,7 @@
 """Stand-ins shared by the tests: small HarvestBehaviour leaves with declared parameters, no drivers,
-for loading, validating and ticking trees without the shipped leaves; and a gripper that only
-remembers its openings, for the motion tests."""
+for loading, validating and ticking trees without the shipped leaves; a gripper that only
+remembers its openings, for the motion tests; and fp16 precisions with a CPU gradient scaler, for
+the trainers' scaler checkpoints."""
 
 from __future__ import annotations
 
@@ -108,3 +109,20 @@ class FakeGripper:
 
     def stop(self) -> None:
         pass
+
+
+def cpu_fp16_precisions(monkeypatch, module) -> list:
+    """Make ``module``'s trainer build every Precision as fp16 with a CPU GradScaler (and no autocast),
+    so its scaler checkpointing can be tested without CUDA; returns the list of those it builds."""
+    from harvest_bt.learning.training.precision import Precision
+
+    made: list = []
+
+    class CpuScaler(Precision):
+        def __init__(self, amp: str, device: str) -> None:
+            super().__init__("fp16", "cpu")
+            self.dtype = None  # no autocast on the CPU: only the scaler is under test
+            made.append(self)
+
+    monkeypatch.setattr(module, "Precision", CpuScaler)
+    return made

@@ -11,6 +11,7 @@ import torch
 from harvest_bt.detection.checkpoints import DetectorCheckpointError, load_detector
 from harvest_bt.learning.detection.train import TrainOptions, init_weights, train_detector
 from harvest_bt.detection.model import build_model
+from standins import cpu_fp16_precisions
 from tiny_detector import TINY, write_dataset
 
 OPTS = dict(batch_size=2, warmup=2, save_every=2, log_every=1, eval_every=3, eval_images=2, lr=1e-3)
@@ -127,17 +128,7 @@ def test_the_fp16_scaler_is_saved_and_restored(tmp_path, sets, monkeypatch):
     """A resumed fp16 run continues from the saved loss scale, not the default: the scaler's state is
     in state.pt (here a CPU GradScaler stands in, since fp16 training itself needs CUDA)."""
     from harvest_bt.learning.detection import train as detector_train
-    from harvest_bt.learning.training.precision import Precision
-
-    made = []
-
-    class CpuScaler(Precision):
-        def __init__(self, amp, device):
-            super().__init__("fp16", "cpu")
-            self.dtype = None  # no autocast on the CPU: only the scaler is under test
-            made.append(self)
-
-    monkeypatch.setattr(detector_train, "Precision", CpuScaler)
+    made = cpu_fp16_precisions(monkeypatch, detector_train)
     train, _ = sets
     train_detector(train, None, tmp_path / "run", TINY, TrainOptions(steps=2, **OPTS), progress=False)
     state_path = tmp_path / "run" / "state.pt"

@@ -17,6 +17,7 @@ from harvest_bt.learning.training.train import TRAIN_SETTINGS_FILE, train
 from harvest_bt.policy.features import ACTION_KEY, ENV_KEY, IMAGE_KEY, STATE_KEY
 from harvest_bt.policy.lerobot import LeRobotPolicy
 
+from standins import cpu_fp16_precisions
 from tiny_lerobot import E_T, REPO, RGB, SHAPE, TINY, X_T, dataset, make_dataset, meta  # noqa: F401  (dataset, meta: fixtures)
 
 
@@ -248,17 +249,9 @@ def test_the_fp16_scaler_is_checkpointed_and_resumed(dataset, tmp_path, monkeypa
     """Each checkpoint's training_state/ holds the fp16 gradient scaler's state and a resume restores
     it (a CPU GradScaler stands in: fp16 training itself needs CUDA)."""
     from harvest_bt.learning.training import train as policy_train
-    from harvest_bt.learning.training.precision import SCALER_FILE, Precision
+    from harvest_bt.learning.training.precision import SCALER_FILE
 
-    made = []
-
-    class CpuScaler(Precision):
-        def __init__(self, amp, device):
-            super().__init__("fp16", "cpu")
-            self.dtype = None  # no autocast on the CPU: only the scaler is under test
-            made.append(self)
-
-    monkeypatch.setattr(policy_train, "Precision", CpuScaler)
+    made = cpu_fp16_precisions(monkeypatch, policy_train)
     out = tmp_path / "run"
     train(dataset, REPO, out, steps=2, batch_size=8, save_every=2, log_every=1, progress=False, **TINY)
     saved = out / "checkpoints" / "000002" / "training_state" / SCALER_FILE
