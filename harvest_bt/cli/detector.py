@@ -40,7 +40,6 @@ def cmd_render_frames(args: argparse.Namespace) -> int:
 
 def cmd_train_detector(args: argparse.Namespace) -> int:
     from harvest_bt.detection.checkpoints import DetectorCheckpointError
-    from harvest_bt.detection.model import config_for
     from harvest_bt.learning.detection.coco import CocoError
     from harvest_bt.learning.detection.train import TrainOptions, train_detector
 
