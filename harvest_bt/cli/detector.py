@@ -50,7 +50,9 @@ def cmd_train_detector(args: argparse.Namespace) -> int:
         defaults = TrainOptions()
         options = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr if args.lr is not None else defaults.lr,
                                warmup=args.warmup if args.warmup is not None else defaults.warmup,
-                               save_every=args.save_every, eval_every=args.eval_every, seed=args.seed)
+                               save_every=args.save_every, eval_every=args.eval_every,
+                               eval_images=args.eval_images if args.eval_images is not None else defaults.eval_images,
+                               seed=args.seed)
         result = train_detector(args.coco, args.images, args.out, config=_network_config(args), options=options,
                                 val=args.val, val_images=args.val_images, resume=args.resume, init_from=args.init_from,
                                 allow_missing_keypoints=args.allow_missing_keypoints, device=args.device,
@@ -178,6 +180,8 @@ def add_detector_commands(sub) -> None:
     p.add_argument("--warmup", type=int, default=None, help="steps of linear warm-up to the peak rate (default 300)")
     p.add_argument("--save-every", type=int, default=200, help="steps between saves")
     p.add_argument("--eval-every", type=int, default=1000, help="steps between validations")
+    p.add_argument("--eval-images", type=int, default=None,
+                   help="validation frames each validation runs on: the first N of --val (default 100)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", action="store_true", help="continue the run in --out exactly where it stopped")
     p.add_argument("--init-from", metavar="CKPT",

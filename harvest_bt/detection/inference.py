@@ -1,7 +1,9 @@
 """Running the detector on one frame: eq. (4)'s {(M_i, u_i, c_i)} from an RGB image.
 
 torchvision's Mask R-CNN returns, per instance, a box, a soft mask pasted into the frame, the
-keypoint (continuous coordinates: pixel i spans [i, i+1)) and a score. :func:`to_detections` turns
+keypoint (continuous coordinates: pixel i spans [i, i+1)) and a score. A model whose
+``keypoint_decode`` is "expectation" (:data:`~.model.KEYPOINT_DECODES`) has its keypoints decoded
+again from the keypoint head's heatmaps by :func:`expected_keypoints`. :func:`to_detections` turns
 that into :class:`~harvest_bt.types.Detection`\\ s: the mask thresholded at ``mask_threshold``, the
 keypoint moved to the pixel-index convention of the method (pixel i centred at u = i), the score as
 the confidence c_i. Masks smaller than ``min_pixels`` are dropped (no depth median can come of them).
@@ -26,6 +28,30 @@ def image_tensor(rgb: np.ndarray):
     return torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1).float().div_(255.0)
 
 
+def expected_keypoints(heatmaps, boxes):
+    """The softmax-weighted mean cell of each keypoint heatmap, in the boxes' continuous coordinates.
+
+    ``heatmaps``: N×K×H×W logits over each box (cell (r, c) covers the box's [c, c+1)·w/W ×
+    [r, r+1)·h/H); ``boxes``: N×4 (x1, y1, x2, y2). Returns N×K×3 (x, y, 1), torchvision's keypoint
+    layout. Unlike the argmax it is sub-cell, and where the map has two modes it lands between them
+    (docs/design.md §12).
+    """
+    import torch
+
+    n, k, h, w = heatmaps.shape
+    probs = torch.softmax(heatmaps.reshape(n, k, h * w).float(), dim=-1).reshape(n, k, h, w)
+    cols = torch.arange(w, dtype=probs.dtype, device=probs.device)
+    rows = torch.arange(h, dtype=probs.dtype, device=probs.device)
+    mean_col = (probs.sum(dim=2) * cols).sum(dim=-1)
+    mean_row = (probs.sum(dim=3) * rows).sum(dim=-1)
+    boxes = boxes.to(probs.dtype)
+    widths = (boxes[:, 2] - boxes[:, 0]).clamp(min=1)[:, None]
+    heights = (boxes[:, 3] - boxes[:, 1]).clamp(min=1)[:, None]
+    x = boxes[:, 0, None] + (mean_col + 0.5) * widths / w
+    y = boxes[:, 1, None] + (mean_row + 0.5) * heights / h
+    return torch.stack([x, y, torch.ones_like(x)], dim=-1)
+
+
 def to_detections(output: dict[str, Any], mask_threshold: float = 0.5, min_pixels: int = 1) -> list[Detection]:
     """One image's torchvision output → detections, highest score first."""
     masks = (output["masks"][:, 0] >= mask_threshold).cpu().numpy()
@@ -46,6 +72,19 @@ def predict(model, rgb: np.ndarray, mask_threshold: float = 0.5, min_pixels: int
     parameters = getattr(model, "parameters", None)
     first = next(iter(parameters()), None) if parameters is not None else None
     device = first.device if first is not None else "cpu"  # a stand-in model without weights: the CPU
-    with torch.inference_mode():
-        output = model([image_tensor(rgb).to(device)])[0]
+    heatmaps: list = []
+    predictor = getattr(getattr(model, "roi_heads", None), "keypoint_predictor", None)
+    hook = None
+    if getattr(model, "keypoint_decode", "argmax") == "expectation" and predictor is not None:
+        hook = predictor.register_forward_hook(lambda _module, _inputs, out: heatmaps.append(out))
+    try:
+        with torch.inference_mode():
+            output = model([image_tensor(rgb).to(device)])[0]
+    finally:
+        if hook is not None:
+            hook.remove()
+    if heatmaps and len(output["boxes"]) == len(heatmaps[-1]):
+        # the heatmaps are over the detections' boxes, in order; decoding them over the boxes scaled
+        # back to the frame equals decoding at the network's scale and scaling back (both are affine)
+        output["keypoints"] = expected_keypoints(heatmaps[-1], output["boxes"])
     return to_detections(output, mask_threshold, min_pixels)

@@ -24,6 +24,11 @@ KEYPOINT = "harvest_point"
 #: the backbone ``train-detector`` uses when none is named (the CPU-sized one that ships)
 DEFAULT_BACKBONE = "mobilenet_v3_large_fpn"
 
+#: how a keypoint heatmap becomes a point. "expectation": the softmax-weighted mean of the map's
+#: cells (sub-cell, and between two modes it hedges; chosen on validation frames,
+#: docs/experiments.md); "argmax": torchvision's, the peak of the map resized to the box.
+KEYPOINT_DECODES = ("expectation", "argmax")
+
 #: backbone name → the torchvision network it is built from
 BACKBONES = {
     "resnet50_fpn": "resnet50",        # the paper's
@@ -42,7 +47,8 @@ class DetectorConfig:
     proposals kept per image at inference (twice as many in training); ``rois_per_image``: proposals
     sampled per image for the box loss (torchvision: 512).
     ``anchor_sizes``: one per FPN level (px at the network's resolution). ``detections_per_image``:
-    the most instances kept per frame after NMS; ``score_threshold``: the lowest score kept."""
+    the most instances kept per frame after NMS; ``score_threshold``: the lowest score kept.
+    ``keypoint_decode``: how a keypoint heatmap becomes a point (:data:`KEYPOINT_DECODES`)."""
 
     backbone: str = DEFAULT_BACKBONE
     min_size: int = 240
@@ -56,10 +62,13 @@ class DetectorConfig:
     rois_per_image: int = 128
     detections_per_image: int = 30
     score_threshold: float = 0.05
+    keypoint_decode: str = "expectation"
 
     def __post_init__(self) -> None:
         if self.backbone not in BACKBONES:
             raise ValueError(f"unknown detector backbone {self.backbone!r} (choose from {', '.join(BACKBONES)})")
+        if self.keypoint_decode not in KEYPOINT_DECODES:
+            raise ValueError(f"unknown keypoint_decode {self.keypoint_decode!r} (choose from {', '.join(KEYPOINT_DECODES)})")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -143,6 +152,7 @@ def build_model(config: DetectorConfig):
     heads.keypoint_roi_pool = MultiScaleRoIAlign(names, output_size=14, sampling_ratio=2)
     heads.keypoint_head = KeypointRCNNHeads(c, [config.keypoint_channels] * config.keypoint_layers)
     heads.keypoint_predictor = KeypointRCNNPredictor(config.keypoint_channels, 1)
+    model.keypoint_decode = config.keypoint_decode  # read by inference.predict
     return model
 
 

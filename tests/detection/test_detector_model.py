@@ -9,7 +9,7 @@ import torch
 
 from harvest_bt.detection.checkpoints import (DetectorCheckpointError, load_detector, resolve_detector,
                                               save_detector, shipped_detectors)
-from harvest_bt.detection.inference import PIXEL_CENTRE, predict, to_detections
+from harvest_bt.detection.inference import PIXEL_CENTRE, expected_keypoints, predict, to_detections
 from harvest_bt.detection.model import BACKBONES, DetectorConfig, build_model, config_for
 from tiny_detector import TINY
 
@@ -51,6 +51,47 @@ def test_configs_and_backbones():
     assert DetectorConfig.from_dict(TINY.to_dict()) == TINY
     with pytest.raises(ValueError, match="unknown key"):
         DetectorConfig.from_dict({"backbone": "resnet18_fpn", "depth": 3})
+    with pytest.raises(ValueError, match="unknown keypoint_decode"):
+        DetectorConfig(keypoint_decode="mode")
+
+
+def test_expected_keypoints_by_hand():
+    # a 4x4 map over the box (10, 20)-(50, 60): a cell is 10 px; one sharp peak at row 1, col 2
+    maps = torch.full((2, 1, 4, 4), -1e4)
+    maps[0, 0, 1, 2] = 0.0
+    # two equal peaks, cells (0, 0) and (2, 2): the expectation lies between them, at cell (1, 1)
+    maps[1, 0, 0, 0] = maps[1, 0, 2, 2] = 0.0
+    boxes = torch.tensor([[10.0, 20.0, 50.0, 60.0], [0.0, 0.0, 8.0, 4.0]])
+    xy = expected_keypoints(maps, boxes)
+    assert xy.shape == (2, 1, 3)
+    assert np.allclose(xy[0, 0].numpy(), [10 + 2.5 * 10, 20 + 1.5 * 10, 1.0])
+    assert np.allclose(xy[1, 0].numpy(), [1.5 * 2, 1.5 * 1, 1.0])
+    # a flat map: the box's centre
+    flat = expected_keypoints(torch.zeros(1, 1, 4, 4), boxes[:1])
+    assert np.allclose(flat[0, 0, :2].numpy(), [30.0, 40.0])
+
+
+def test_predict_decodes_keypoints_from_the_heatmaps_by_the_configured_rule():
+    torch.manual_seed(0)
+    model = build_model(TINY).eval()
+    for p in model.parameters():
+        p.data.mul_(0)
+    # every proposal scores through: the box branch's fruit logit is raised above the background's
+    model.roi_heads.box_predictor.cls_score.bias.data = torch.tensor([0.0, 5.0])
+    rgb = np.random.default_rng(0).integers(0, 255, (60, 80, 3), dtype=np.uint8)
+    captured = []
+    hook = model.roi_heads.keypoint_predictor.register_forward_hook(lambda m, i, o: captured.append(o))
+    with torch.inference_mode():
+        out = model([torch.from_numpy(rgb).permute(2, 0, 1).float() / 255])[0]
+    hook.remove()
+    assert len(out["boxes"]) > 0
+    assert model.keypoint_decode == "expectation"
+    dets = predict(model, rgb)
+    want = expected_keypoints(captured[0], out["boxes"])[:, 0, :2].numpy() - PIXEL_CENTRE
+    assert np.allclose(sorted(d.u.tolist() for d in dets), sorted(want.tolist()), atol=1e-4)
+    model.keypoint_decode = "argmax"  # torchvision's own decoding, untouched
+    argmax = out["keypoints"][:, 0, :2].numpy() - PIXEL_CENTRE
+    assert np.allclose(sorted(d.u.tolist() for d in predict(model, rgb)), sorted(argmax.tolist()), atol=1e-4)
 
 
 def test_outputs_become_detections_in_the_methods_pixel_convention():

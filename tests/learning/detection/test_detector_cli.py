@@ -28,9 +28,11 @@ def test_train_export_and_evaluate(tmp_path, sets, capsys):
     train, val = sets
     out = tmp_path / "run"
     assert main(["train-detector", "--coco", str(train), "--val", str(val), "--backbone", "mobilenet_v3_large_fpn",
-                 "--out", str(out), "--steps", "2", "--batch-size", "2", "--save-every", "1", "--eval-every", "2"]) == 0
+                 "--out", str(out), "--steps", "2", "--batch-size", "2", "--save-every", "1", "--eval-every", "2",
+                 "--eval-images", "1"]) == 0
     text = capsys.readouterr().out
     assert "finished at step 2/2" in text and (out / "best" / "detector.json").exists()
+    assert json.loads((out / "run.json").read_text())["options"]["eval_images"] == 1
     assert main(["export-detector", str(out), "--out", str(tmp_path / "ship")]) == 0
     assert "float16 weights" in capsys.readouterr().out
     assert json.loads((tmp_path / "ship" / "detector.json").read_text())["dtype"] == "float16"
@@ -50,6 +52,8 @@ def test_bad_input_is_one_line_exit_2(tmp_path, sets, capsys):
                      "canopy layout seed")
     _one_line_exit_2(capsys, ["train-detector", "--coco", str(train), "--out", str(tmp_path / "o"), "--steps", "0"],
                      "steps")
+    _one_line_exit_2(capsys, ["train-detector", "--coco", str(train), "--out", str(tmp_path / "o"), "--eval-images", "0"],
+                     "eval_images")
     _one_line_exit_2(capsys, ["train-detector", "--coco", str(train), "--out", str(tmp_path / "o2"),
                               "--init-from", str(tmp_path / "coco.pth")], "nothing is downloaded")
     _one_line_exit_2(capsys, ["eval-detector", str(tmp_path / "nockpt"), "--coco", str(val), "--out", str(tmp_path / "e")],
