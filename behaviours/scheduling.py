@@ -8,7 +8,7 @@ import numpy as np
 from harvest_bt import blackboard as bbk
 from harvest_bt.method.params import SCHEDULING
 from harvest_bt.method.persistence import start_target
-from harvest_bt.method.scheduling import rank_candidates
+from harvest_bt.method.scheduling import rank_candidates, split_by_reach
 from harvest_bt.tree.registry import register_leaf
 from harvest_bt.tree.spec import HarvestBehaviour, ParamInfo
 from harvest_bt.types import Candidate
@@ -22,6 +22,8 @@ RANKING_PARAMS = {
     "standoff": STANDOFF,
     "workspace_diameter": WORKSPACE_DIAMETER,
 }
+REACH_CHECK = ParamInfo(bool, required=False, default_value=True,
+                        description="drop candidates whose pre-grasp or grasp pose the arm cannot reach (IK)")
 START_KEYS = bbk.TARGET_KEYS + (bbk.PHI, bbk.P_SELECTED, bbk.T_START, bbk.ATTEMPT_INDEX, bbk.FAILURE_REASON,
                             bbk.END_REASON)
 
@@ -50,32 +52,50 @@ class _StartsAttempts(HarvestBehaviour):
         return Status.FAILURE
 
 
+def within_reach(leaf: HarvestBehaviour, candidates: list[Candidate]) -> tuple[list[Candidate], list[Candidate]]:
+    """(reachable, out of reach) by the leaf's motion driver when its ``reach_check`` is on, else
+    (all, none)."""
+    if not leaf.params["reach_check"]:
+        return list(candidates), []
+    return split_by_reach(list(candidates), leaf.drivers.motion.reachable, leaf.params["standoff"])
+
+
 @register_leaf()
 class Schedule(_StartsAttempts):
     """Rank the candidates by J(i) = w_o(1−φ_i) − w_d d̂_i (eq. 8) and select the argmax.
 
     FAILURE when no candidate is left, which ends the episode (Algorithm 1 line 3). A fruit whose
     attempts already failed ``max_failures`` times (judged by position, within ``skip_radius``) is
-    skipped, so a fruit the arm cannot get does not hold the episode forever.
+    skipped, so a fruit the arm cannot get does not hold the episode forever. With ``reach_check``
+    a candidate whose pre-grasp or grasp pose has no IK solution is not ranked either: a learned
+    eye's false detection beyond the canopy is not an attempt (docs/design.md §5).
     """
 
     PARAMS = dict(RANKING_PARAMS,
                   max_failures=ParamInfo(int, required=False, default_value=2, minimum=1,
                                          description="failed attempts after which a fruit is no longer scheduled"),
                   skip_radius=ParamInfo(float, required=False, default_value=0.03, minimum=0.0,
-                                        description="distance within which a candidate is the same fruit as a failed one (m)"))
+                                        description="distance within which a candidate is the same fruit as a failed one (m)"),
+                  reach_check=REACH_CHECK)
     READS = bbk.ports(bbk.CANDIDATES, bbk.FRAME, bbk.ATTEMPTS)
     WRITES = bbk.ports(*START_KEYS)
     DRIVERS = ("motion", "clock")
 
     def update(self) -> Status:
         candidates = [c for c in self.read(bbk.CANDIDATES, []) if not self._given_up(c)]
+        candidates, out = within_reach(self, candidates)
         if not candidates:
-            return self.end_episode("no candidates")
+            status = self.end_episode("no candidates")
+            if out:
+                self.feedback_message += f" ({len(out)} out of reach)"
+            return status
         p_ee = self.drivers.motion.ee_pose()[:3, 3]
         ranking = {k: self.params[k] for k in RANKING_PARAMS}
         best = rank_candidates(candidates, p_ee, **ranking)[0]
         self.start_attempt(best)
+        if out:
+            self.feedback_message += f"; {len(out)} out of reach at " + ", ".join(
+                str(np.round(c.P_B, 2).tolist()) for c in out)
         return Status.SUCCESS
 
     def _given_up(self, candidate: Candidate) -> bool:
@@ -86,19 +106,20 @@ class Schedule(_StartsAttempts):
 
 @register_leaf()
 class PlanOrder(HarvestBehaviour):
-    """Rank the first scan once and keep the whole order (no replanning after a pick)."""
+    """Rank the first scan once and keep the whole order (no replanning after a pick); with
+    ``reach_check``, as in Schedule, only the candidates the arm can reach."""
 
-    PARAMS = dict(RANKING_PARAMS)
+    PARAMS = dict(RANKING_PARAMS, reach_check=REACH_CHECK)
     READS = bbk.ports(bbk.CANDIDATES)
     WRITES = bbk.ports(bbk.ORDER, bbk.END_REASON)
     DRIVERS = ("motion",)
 
     def update(self) -> Status:
-        candidates = self.read(bbk.CANDIDATES, [])
+        candidates, out = within_reach(self, self.read(bbk.CANDIDATES, []))
         p_ee = self.drivers.motion.ee_pose()[:3, 3]
-        order = rank_candidates(list(candidates), p_ee, **self.params)
+        order = rank_candidates(candidates, p_ee, **{k: self.params[k] for k in RANKING_PARAMS})
         self.write(bbk.ORDER, order)
-        self.feedback_message = f"planned {len(order)} fruits"
+        self.feedback_message = f"planned {len(order)} fruits" + (f", {len(out)} out of reach" if out else "")
         return Status.SUCCESS
 
 

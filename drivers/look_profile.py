@@ -57,6 +57,10 @@ class FixedMount:
 
     named_pose = execute_action = start_move = step = hold = _refuse
 
+    def reachable(self, pose: np.ndarray) -> bool:
+        """No arm: no pose is reachable."""
+        return False
+
     def stop(self) -> None:
         """Nothing moves, nothing to stop."""
 

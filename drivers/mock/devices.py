@@ -147,6 +147,10 @@ class MockMotion:
     def _reachable(self, p: np.ndarray) -> bool:
         return bool(np.all(p >= self.workspace[0]) and np.all(p <= self.workspace[1]))
 
+    def reachable(self, pose: np.ndarray) -> bool:
+        """A pose is reachable when its position lies in the workspace box."""
+        return self._reachable(np.asarray(pose, float)[:3, 3])
+
     def _go(self, T: np.ndarray) -> None:
         p, r = matrix_to_pose(T)
         self.arm.command_joint_positions(np.concatenate([p, r]))

@@ -1,12 +1,15 @@
 """Task-level scheduling, eq. (8) (eq:score, paper §III-C): J(i) = w_o(1 − φ_i) − w_d·d̂_i and the
-selection i* = argmax J, recomputed from scratch after every pick.
+selection i* = argmax J, recomputed from scratch after every pick; and the reach test that keeps a
+candidate the arm cannot get to (a false detection beyond the canopy) out of the ranking.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
-from harvest_bt.method.approach import approach_axis
+from harvest_bt.method.approach import approach_axis, grasp_orientation
 from harvest_bt.method.params import SCHEDULING
 from harvest_bt.types import Candidate
 
@@ -19,6 +22,29 @@ def pregrasp_position(P: np.ndarray, standoff: float = SCHEDULING.standoff) -> n
     """
     P = np.asarray(P, dtype=float)
     return P - standoff * approach_axis(P)
+
+
+def approach_poses(P: np.ndarray, standoff: float = SCHEDULING.standoff) -> tuple[np.ndarray, np.ndarray]:
+    """The two TCP poses (4×4, base frame) an attempt at ``P`` passes through: the pre-grasp of
+    :func:`pregrasp_position` and the grasp at P, both in the approach convention's orientation."""
+    P = np.asarray(P, dtype=float)
+    poses = []
+    for position in (pregrasp_position(P, standoff), P):
+        T = np.eye(4)
+        T[:3, :3] = grasp_orientation(approach_axis(P))
+        T[:3, 3] = position
+        poses.append(T)
+    return poses[0], poses[1]
+
+
+def split_by_reach(candidates: list[Candidate], reachable: Callable[[np.ndarray], bool],
+                   standoff: float = SCHEDULING.standoff) -> tuple[list[Candidate], list[Candidate]]:
+    """(reachable, out of reach): a candidate is reachable when ``reachable`` (the motion driver's
+    IK test) accepts both its :func:`approach_poses`. Order is kept."""
+    kept, out = [], []
+    for c in candidates:
+        (kept if all(reachable(T) for T in approach_poses(c.P_B, standoff)) else out).append(c)
+    return kept, out
 
 
 def normalised_travel(

@@ -46,6 +46,7 @@ from harvest_bt.method.transforms import apply_action, matrix_to_rotvec, rotvec_
 
 from .config import ArmLimits, load_arm
 from .kinematics import ArmKinematics, IKResult
+from .poses import ONE_OFF_RESTARTS
 from .smoothing import JointSmoother
 
 
@@ -203,6 +204,12 @@ class CartesianExecutor:
     def target_pose(self) -> np.ndarray | None:
         """The last commanded TCP target (the reference the next action is applied to); None before any motion."""
         return None if self._ref is None else self._ref.copy()
+
+    def reachable(self, pose: np.ndarray) -> bool:
+        """Whether IK finds joints within the limits for the TCP pose ``pose`` (4×4), from the measured
+        joints and then from restarts, as a named pose is solved (nothing moves)."""
+        return bool(self.kinematics.ik(np.asarray(pose, float), self.arm.joint_positions(), max_iter=200,
+                                       restarts=ONE_OFF_RESTARTS).success)
 
     def named_pose(self, name: str) -> np.ndarray:
         """A copy of the named pose (4×4); KeyError listing the known names."""

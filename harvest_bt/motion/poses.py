@@ -13,6 +13,10 @@ from harvest_bt.method.transforms import rotvec_to_matrix
 
 from .kinematics import ArmKinematics
 
+#: IK restarts for a solve made once rather than every servo period (a named pose, a reach check):
+#: from rest, then random postures within the limits
+ONE_OFF_RESTARTS = 8
+
 
 def turned_configuration(kinematics: ArmKinematics, home: np.ndarray, position, yaw: float,
                          what: str = "position") -> np.ndarray:
@@ -23,7 +27,7 @@ def turned_configuration(kinematics: ArmKinematics, home: np.ndarray, position, 
     T = kinematics.fk(home)
     T[:3, :3] = rotvec_to_matrix(np.array([0.0, 0.0, yaw])) @ T[:3, :3]
     T[:3, 3] = np.asarray(position, float)
-    result = kinematics.ik(T, seed, max_iter=200, restarts=8)
+    result = kinematics.ik(T, seed, max_iter=200, restarts=ONE_OFF_RESTARTS)
     if not result.success:
         raise ValueError(f"{what} {np.round(np.asarray(position, float), 3).tolist()} is out of the arm's reach "
                          f"(closest: {result.pos_error * 1000:.0f} mm away)")

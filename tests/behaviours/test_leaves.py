@@ -79,6 +79,45 @@ def test_schedule_fails_when_there_is_no_candidate():
     assert reader(bbk.END_REASON).get(bbk.END_REASON) == "no candidates"
 
 
+def _candidates_with_the_best_moved_out_of_reach(drivers):
+    for leaf in (Detect("Detect"), BuildCandidates("Build")):
+        assert tick(setup(leaf, drivers)) == S.SUCCESS
+    bb = reader(bbk.CANDIDATES)
+    candidates = bb.get(bbk.CANDIDATES)
+    far = min(candidates, key=lambda c: c.phi)  # what Schedule picks while it is reachable
+    far.P_B = far.P_B + np.array([1.0, 0.0, 0.0])  # beyond the mock arm's workspace (x ≤ 1 m)
+    bb.set(bbk.CANDIDATES, candidates)
+    return candidates, far
+
+
+def test_schedule_skips_a_candidate_the_arm_cannot_reach():
+    drivers = mock_drivers()
+    candidates, far = _candidates_with_the_best_moved_out_of_reach(drivers)
+    leaf = setup(Schedule("Schedule"), drivers)
+    assert tick(leaf) == S.SUCCESS
+    chosen = reader(bbk.SOURCE_ID).get(bbk.SOURCE_ID)
+    assert chosen != far.source_id
+    assert chosen == min((c for c in candidates if c is not far), key=lambda c: c.phi).source_id
+    assert "1 out of reach at" in leaf.feedback_message
+    # the check is a parameter: off, eq. (8) ranks the unreachable one with the others
+    drivers = mock_drivers()
+    candidates, far = _candidates_with_the_best_moved_out_of_reach(drivers)
+    drivers.motion.workspace = (np.array([5.0, 5.0, 5.0]), np.array([6.0, 6.0, 6.0]))  # nothing reachable
+    leaf = setup(Schedule("Schedule", reach_check=False), drivers)
+    assert tick(leaf) == S.SUCCESS and "out of reach" not in leaf.feedback_message
+
+
+def test_schedule_ends_the_episode_when_every_candidate_is_out_of_reach():
+    drivers = mock_drivers()
+    for leaf in (Detect("Detect"), BuildCandidates("Build")):
+        tick(setup(leaf, drivers))
+    drivers.motion.workspace = (np.array([5.0, 5.0, 5.0]), np.array([6.0, 6.0, 6.0]))
+    leaf = setup(Schedule("Schedule"), drivers)
+    assert tick(leaf) == S.FAILURE
+    assert reader(bbk.END_REASON).get(bbk.END_REASON) == "no candidates"
+    assert "out of reach" in leaf.feedback_message
+
+
 class NanPolicy:
     name = "nan"
 

@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
-from harvest_bt.method.scheduling import normalised_travel, pregrasp_position, priority, rank_candidates
+from harvest_bt.method.approach import grasp_orientation
+from harvest_bt.method.scheduling import (approach_poses, normalised_travel, pregrasp_position, priority,
+                                        rank_candidates, split_by_reach)
 from harvest_bt.types import Candidate, Detection
 
 
@@ -18,6 +20,28 @@ def test_pregrasp_is_radial_standoff():
     np.testing.assert_allclose(pregrasp_position([0.6, 0.8, 0.3]), [0.54, 0.72, 0.3])
     np.testing.assert_allclose(pregrasp_position([0.6, 0.8, 0.3], standoff=0.2), [0.48, 0.64, 0.3])
     np.testing.assert_allclose(pregrasp_position([0.0, 0.0, 0.5]), [-0.1, 0.0, 0.5])  # on the axis
+
+
+def test_approach_poses_are_the_pregrasp_and_the_grasp_in_the_approach_orientation():
+    pre, grasp = approach_poses([0.6, 0.8, 0.3], standoff=0.1)
+    np.testing.assert_allclose(pre[:3, 3], [0.54, 0.72, 0.3])
+    np.testing.assert_allclose(grasp[:3, 3], [0.6, 0.8, 0.3])
+    R = grasp_orientation(np.array([0.6, 0.8, 0.0]))
+    np.testing.assert_allclose(pre[:3, :3], R)
+    np.testing.assert_allclose(grasp[:3, :3], R)
+    np.testing.assert_allclose(grasp[:3, 2], [0.6, 0.8, 0.0], atol=1e-12)  # tool z along the approach
+    np.testing.assert_allclose(pre[3], [0, 0, 0, 1])
+
+
+def test_split_by_reach_needs_both_poses_and_keeps_the_order():
+    within_0_9 = lambda T: np.linalg.norm(T[:3, 3]) <= 0.9  # noqa: E731 (a reach sphere)
+    a = cand([0.5, 0.0, 0.3], 0.5, "a")     # both poses inside
+    b = cand([0.95, 0.0, 0.0], 0.1, "b")    # pre-grasp at 0.85 m inside, grasp at 0.95 m outside
+    c = cand([0.0, 0.6, 0.3], 0.2, "c")
+    d = cand([1.5, 0.2, 0.1], 0.0, "d")     # both outside
+    kept, out = split_by_reach([a, b, c, d], within_0_9, standoff=0.1)
+    assert [x.source_id for x in kept] == ["a", "c"] and [x.source_id for x in out] == ["b", "d"]
+    assert split_by_reach([], within_0_9) == ([], [])
 
 
 def test_normalised_travel():

@@ -64,6 +64,19 @@ def rig(model):
     return make
 
 
+def test_reachable_answers_by_ik_without_moving(rig):
+    executor, arm, _ = rig()
+    home = executor.ee_pose()
+    assert executor.reachable(home)
+    near = home.copy()
+    near[:3, 3] += [0.05, 0.02, -0.03]
+    assert executor.reachable(near)
+    far = home.copy()
+    far[:3, 3] = [1.6, 0.2, 0.4]  # beyond the arm's ~0.9 m
+    assert not executor.reachable(far)
+    assert arm.commands == [] and np.allclose(arm.joint_positions(), HOME_Q)
+
+
 def setpoints(arm: FakeArm, start: np.ndarray | None = None) -> np.ndarray:
     q = np.array(arm.commands)
     return q if start is None else np.vstack([start, q])
