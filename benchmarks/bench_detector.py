@@ -5,11 +5,9 @@ detections) on real test frames (a render-frames COCO set), with torch on ``--th
 (this machine has 2). The figure is the median (and p90) over the frames after a warm-up, with the
 mean number of detections, since the heads' cost grows with it. ``--paper`` also times the paper's
 ResNet-50-FPN configuration (untrained, its box threshold set so it returns as many instances as the
-shipped model found) at the same frames. ``--nchw`` also times the network in torch's default
-memory layout, beside the channels-last one the driver uses on a CPU (``for_inference``). Goal:
-≤ 150 ms per frame for the shipped backbone.
+shipped model found) at the same frames. Goal: ≤ 150 ms per frame for the shipped backbone.
 
-    python benchmarks/bench_detector.py --coco DIR/coco.json [--checkpoint shipped:hp-detector] [--frames 60] [--paper] [--nchw]
+    python benchmarks/bench_detector.py --coco DIR/coco.json [--checkpoint shipped:hp-detector] [--frames 60] [--paper]
 """
 
 from __future__ import annotations
@@ -37,13 +35,12 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=60)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--paper", action="store_true", help="also time the paper's ResNet-50-FPN configuration")
-    parser.add_argument("--nchw", action="store_true", help="also time the default memory layout (not channels-last)")
     args = parser.parse_args()
 
     import numpy as np
     import torch
 
-    from harvest_bt.detection.inference import for_inference, predict
+    from harvest_bt.detection.inference import predict
     from harvest_bt.detection.model import DetectorConfig, build_model
     from harvest_bt.drivers.learned_detector import LearnedDetector
     from harvest_bt.learning.detection.coco import load_coco
@@ -58,13 +55,9 @@ def main() -> None:
     median, p90, count = _time(detector.detect, frames)
     print(f"{detector.config.backbone} ({args.checkpoint}): {median:.0f} ms median, {p90:.0f} ms p90 per "
           f"{frames[0].rgb.shape[1]}×{frames[0].rgb.shape[0]} frame, {count:.1f} detections, {args.threads} threads, "
-          f"{len(frames)} frames, {detector.device}")
-    if args.nchw:
-        detector.model.to(memory_format=torch.contiguous_format)
-        median, p90, _ = _time(detector.detect, frames)
-        print(f"  the same in the default (NCHW) memory layout: {median:.0f} ms median, {p90:.0f} ms p90")
+          f"{len(frames)} frames")
     if args.paper:
-        model = for_inference(build_model(DetectorConfig.paper()))
+        model = build_model(DetectorConfig.paper()).eval()
         model.roi_heads.detections_per_img = max(1, round(count))
         model.roi_heads.score_thresh = 0.0
         median, p90, n = _time(lambda f: predict(model, f.rgb), frames)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from harvest_bt.detection.checkpoints import DEFAULT_DETECTOR, load_detector, resolve_detector
-from harvest_bt.detection.inference import for_inference, predict
+from harvest_bt.detection.inference import predict
 from harvest_bt.devices import resolve_device
 from harvest_bt.interfaces import FrameError
 from harvest_bt.types import Detection, RGBDFrame
@@ -30,7 +30,7 @@ MIN_SIDE = 32
 @lru_cache(maxsize=4)
 def _shared_model(folder: Path, mtime: float, device: str):
     model, config, meta = load_detector(folder)
-    return for_inference(model, device), config, meta
+    return model.to(device), config, meta
 
 
 def check_frame(frame: RGBDFrame) -> bool:

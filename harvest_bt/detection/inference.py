@@ -21,19 +21,6 @@ from harvest_bt.types import Detection
 PIXEL_CENTRE = 0.5
 
 
-def for_inference(model, device: str = "cpu"):
-    """``model`` in eval mode on ``device``; on a CPU also in channels-last memory format, where
-    oneDNN's convolutions run about 1.3× faster than on the default layout, with the same outputs
-    to 1e-4 px (benchmarks/bench_detector.py). The change is in place: the weights then have
-    channels-last strides, so export takes :func:`~.checkpoints.load_detector`'s network, not this."""
-    import torch
-
-    model = model.to(device).eval()
-    if str(device) == "cpu":
-        model = model.to(memory_format=torch.channels_last)
-    return model
-
-
 def image_tensor(rgb: np.ndarray):
     """uint8 H×W×3 → float32 3×H×W in [0, 1] (what the network takes)."""
     import torch

@@ -9,7 +9,7 @@ import torch
 
 from harvest_bt.detection.checkpoints import (DetectorCheckpointError, load_detector, resolve_detector,
                                               save_detector, shipped_detectors)
-from harvest_bt.detection.inference import PIXEL_CENTRE, expected_keypoints, for_inference, predict, to_detections
+from harvest_bt.detection.inference import PIXEL_CENTRE, expected_keypoints, predict, to_detections
 from harvest_bt.detection.model import BACKBONES, DetectorConfig, build_model, config_for
 from tiny_detector import TINY
 
@@ -92,23 +92,6 @@ def test_predict_decodes_keypoints_from_the_heatmaps_by_the_configured_rule():
     model.keypoint_decode = "argmax"  # torchvision's own decoding, untouched
     argmax = out["keypoints"][:, 0, :2].numpy() - PIXEL_CENTRE
     assert np.allclose(sorted(d.u.tolist() for d in predict(model, rgb)), sorted(argmax.tolist()), atol=1e-4)
-
-
-def test_the_inference_layout_changes_speed_not_detections():
-    torch.manual_seed(2)
-    model = build_model(TINY)
-    model.roi_heads.box_predictor.cls_score.bias.data = torch.tensor([0.0, 5.0])  # detections to compare
-    rgb = np.random.default_rng(1).integers(0, 255, (60, 80, 3), dtype=np.uint8)
-    before = predict(model.eval(), rgb)
-    ready = for_inference(model, "cpu")
-    assert not ready.training
-    conv = ready.backbone.body["0"][0]  # the stem convolution
-    assert conv.weight.is_contiguous(memory_format=torch.channels_last) and not conv.weight.is_contiguous()
-    after = predict(ready, rgb)
-    assert len(before) == len(after) > 0
-    for a, b in zip(before, after):
-        assert np.allclose(a.u, b.u, atol=1e-3) and (a.mask == b.mask).mean() > 0.999
-        assert a.confidence == pytest.approx(b.confidence, abs=1e-4)
 
 
 def test_outputs_become_detections_in_the_methods_pixel_convention():
