@@ -206,8 +206,12 @@ class CartesianExecutor:
         return None if self._ref is None else self._ref.copy()
 
     def reachable(self, pose: np.ndarray) -> bool:
-        """Whether IK finds joints within the limits for the TCP pose ``pose`` (4×4), from the measured
-        joints and then from restarts, as a named pose is solved (nothing moves)."""
+        """Whether the TCP pose ``pose`` (4×4) lies in the workspace box and IK finds joints within
+        the limits for it, from the measured joints and then from restarts, as a named pose is
+        solved (nothing moves)."""
+        p = np.asarray(pose, float)[:3, 3]
+        if np.any(p < self.workspace[0]) or np.any(p > self.workspace[1]):
+            return False
         return bool(self.kinematics.ik(np.asarray(pose, float), self.arm.joint_positions(), max_iter=200,
                                        restarts=ONE_OFF_RESTARTS).success)
 

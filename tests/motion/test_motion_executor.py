@@ -74,6 +74,8 @@ def test_reachable_answers_by_ik_without_moving(rig):
     far = home.copy()
     far[:3, 3] = [1.6, 0.2, 0.4]  # beyond the arm's ~0.9 m
     assert not executor.reachable(far)
+    boxed, _, _ = rig(workspace=(home[:3, 3] - 0.01, home[:3, 3] + 0.01))  # IK reaches it, the box does not
+    assert boxed.reachable(home) and not boxed.reachable(near)
     assert arm.commands == [] and np.allclose(arm.joint_positions(), HOME_Q)
 
 
