@@ -28,13 +28,10 @@ def approach_poses(P: np.ndarray, standoff: float = SCHEDULING.standoff) -> tupl
     """The two TCP poses (4×4, base frame) an attempt at ``P`` passes through: the pre-grasp of
     :func:`pregrasp_position` and the grasp at P, both in the approach convention's orientation."""
     P = np.asarray(P, dtype=float)
-    poses = []
-    for position in (pregrasp_position(P, standoff), P):
-        T = np.eye(4)
-        T[:3, :3] = grasp_orientation(approach_axis(P))
-        T[:3, 3] = position
-        poses.append(T)
-    return poses[0], poses[1]
+    pregrasp, grasp = np.eye(4), np.eye(4)
+    pregrasp[:3, :3] = grasp[:3, :3] = grasp_orientation(approach_axis(P))
+    pregrasp[:3, 3], grasp[:3, 3] = pregrasp_position(P, standoff), P
+    return pregrasp, grasp
 
 
 def split_by_reach(candidates: list[Candidate], reachable: Callable[[np.ndarray], bool],

@@ -209,11 +209,13 @@ class CartesianExecutor:
         """Whether the TCP pose ``pose`` (4×4) lies in the workspace box and IK finds joints within
         the limits for it, from the measured joints and then from restarts, as a named pose is
         solved (nothing moves)."""
-        p = np.asarray(pose, float)[:3, 3]
-        if np.any(p < self.workspace[0]) or np.any(p > self.workspace[1]):
+        if not self._in_workspace(np.asarray(pose, float)[:3, 3]):
             return False
         return bool(self.kinematics.ik(np.asarray(pose, float), self.arm.joint_positions(), max_iter=200,
                                        restarts=ONE_OFF_RESTARTS).success)
+
+    def _in_workspace(self, p: np.ndarray) -> bool:
+        return bool(np.all(p >= self.workspace[0]) and np.all(p <= self.workspace[1]))
 
     def named_pose(self, name: str) -> np.ndarray:
         """A copy of the named pose (4×4); KeyError listing the known names."""
@@ -330,7 +332,7 @@ class CartesianExecutor:
                 goal[:3, :3].T @ goal[:3, :3], np.eye(3), atol=1e-6):
             return MotionStatus("failed", "rejected goal: not a 4x4 rigid transform")
         p = goal[:3, 3]
-        if np.any(p < self.workspace[0]) or np.any(p > self.workspace[1]):
+        if not self._in_workspace(p):
             return MotionStatus("failed", f"IK failure: {_fmt(p)} is outside the workspace")
         if path not in ("line", "joint"):
             return MotionStatus("failed", f"rejected move: unknown path {path!r} (line, joint)")
