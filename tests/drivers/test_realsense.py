@@ -166,14 +166,42 @@ def test_restart_replays_a_recording_from_its_first_frame(recording):
     np.testing.assert_array_equal(again.rgb, frames[0].rgb)
 
 
+#: real-time playback in a child process: librealsense's real-time playback thread can crash the
+#: process under load (SIGSEGV, upstream: librealsense#10318), which would take the test run with it
+_PLAY_IN_REAL_TIME = """
+import json, sys, time
+from harvest_bt.drivers.realsense import RealSenseCamera
+start = time.monotonic()
+camera = RealSenseCamera(bag=sys.argv[1], timeout_ms=int(sys.argv[2]), realtime_playback=True)
+stamps = []
+for _ in range(int(sys.argv[3])):
+    frame = camera.capture()
+    if camera.exhausted:
+        break
+    if frame is not None:
+        stamps.append(frame.stamp)
+elapsed, exhausted = time.monotonic() - start, camera.exhausted
+camera.stop()
+print(json.dumps({"elapsed": elapsed, "stamps": stamps, "exhausted": exhausted}))
+"""
+
+
 def test_realtime_playback_keeps_the_recorded_pace(recording):
-    """Real-time playback takes as long as the recording; whatever it keeps comes in order."""
-    start = time.monotonic()
-    camera, frames = play(recording, realtime_playback=True)
-    elapsed = time.monotonic() - start - TIMEOUT_MS / 1000.0  # less the wait that found the end
-    camera.stop()
+    """Real-time playback takes as long as the recording; whatever it keeps comes in order. It runs
+    in a child process; a child killed by a signal (librealsense's crash) is run once more."""
+    import json
+
+    args = [sys.executable, "-c", _PLAY_IN_REAL_TIME, str(recording), str(TIMEOUT_MS), str(4 * N_FRAMES)]
+    for _ in range(2):
+        child = subprocess.run(args, capture_output=True, text=True, timeout=120)
+        if child.returncode >= 0:
+            break
+    assert child.returncode == 0, f"real-time playback exited with {child.returncode}: {child.stderr[-500:]}"
+    played = json.loads(child.stdout.strip().splitlines()[-1])
+    assert played["exhausted"]
+    elapsed = played["elapsed"] - TIMEOUT_MS / 1000.0  # less the wait that found the end
     assert elapsed >= 0.8 * (N_FRAMES - 1) / FPS
-    stamps = [frame.stamp for frame in frames]
+    stamps = played["stamps"]
     assert stamps and stamps == sorted(set(stamps))
     recorded = [(T0_MS + n * 1000.0 / FPS) / 1000.0 for n in range(N_FRAMES)]
     assert all(min(abs(stamp - r) for r in recorded) < 1e-6 for stamp in stamps)
