@@ -57,7 +57,7 @@ def within_reach(leaf: HarvestBehaviour, candidates: list[Candidate]) -> tuple[l
     (all, none)."""
     if not leaf.params["reach_check"]:
         return list(candidates), []
-    return split_by_reach(list(candidates), leaf.drivers.motion.reachable, leaf.params["standoff"])
+    return split_by_reach(candidates, leaf.drivers.motion.reachable, leaf.params["standoff"])
 
 
 @register_leaf()

@@ -131,7 +131,8 @@ class Motion(Protocol):
     """End-effector motion: ACT actions and point-to-point moves through IK (+ smoothing) to the arm.
 
     ``reachable`` says, without moving, whether the arm has a joint solution for a TCP pose (the
-    scheduler drops a candidate it cannot reach). ``execute_action`` applies one action of a chunk over one control period (1/f s): target pose =
+    scheduler drops a candidate it cannot reach).
+    ``execute_action`` applies one action of a chunk over one control period (1/f s): target pose =
     current pose ⊕ action (docs/design.md §3), gripper set to the action's opening. ``start_move``/``step``
     run a move to a pose over several control periods, along a straight line (``path="line"``:
     retract, back off) or in joint space (``path="joint"``: home, the bin). ``hold`` keeps the arm where it is for one

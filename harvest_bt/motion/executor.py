@@ -209,9 +209,10 @@ class CartesianExecutor:
         """Whether the TCP pose ``pose`` (4×4) lies in the workspace box and IK finds joints within
         the limits for it, from the measured joints and then from restarts, as a named pose is
         solved (nothing moves)."""
-        if not self._in_workspace(np.asarray(pose, float)[:3, 3]):
+        pose = np.asarray(pose, float)
+        if not self._in_workspace(pose[:3, 3]):
             return False
-        return bool(self.kinematics.ik(np.asarray(pose, float), self.arm.joint_positions(), max_iter=200,
+        return bool(self.kinematics.ik(pose, self.arm.joint_positions(), max_iter=200,
                                        restarts=ONE_OFF_RESTARTS).success)
 
     def _in_workspace(self, p: np.ndarray) -> bool:

@@ -101,7 +101,7 @@ def test_schedule_skips_a_candidate_the_arm_cannot_reach():
     assert "1 out of reach at" in leaf.feedback_message
     # the check is a parameter: off, eq. (8) ranks the unreachable one with the others
     drivers = mock_drivers()
-    candidates, far = _candidates_with_the_best_moved_out_of_reach(drivers)
+    _candidates_with_the_best_moved_out_of_reach(drivers)
     drivers.motion.workspace = (np.array([5.0, 5.0, 5.0]), np.array([6.0, 6.0, 6.0]))  # nothing reachable
     leaf = setup(Schedule("Schedule", reach_check=False), drivers)
     assert tick(leaf) == S.SUCCESS and "out of reach" not in leaf.feedback_message
