@@ -2,8 +2,9 @@
 (docs/design.md §12), as the Detector driver of any profile (sim, RealSense, a recording).
 
 ``checkpoint`` is a detector checkpoint (``shipped:NAME``, a folder, a train-detector run). The
-network is loaded once per process and checkpoint and shared by every driver made from it (the
-evaluation builds drivers per episode). A frame is checked before it reaches the network: an empty
+network is loaded once per process and checkpoint, readied for inference
+(:func:`~harvest_bt.detection.inference.for_inference`) and shared by every driver made from it
+(the evaluation builds drivers per episode). A frame is checked before it reaches the network: an empty
 image gives no detections; an image that is not H×W×3 uint8, one smaller than
 :data:`MIN_SIDE` px, or depth whose shape is not the image's raises
 :class:`~harvest_bt.interfaces.FrameError` naming the frame (the Detect leaf fails, as for a lost frame).
@@ -18,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from harvest_bt.detection.checkpoints import DEFAULT_DETECTOR, load_detector, resolve_detector
-from harvest_bt.detection.inference import predict
+from harvest_bt.detection.inference import for_inference, predict
 from harvest_bt.devices import resolve_device
 from harvest_bt.interfaces import FrameError
 from harvest_bt.types import Detection, RGBDFrame
@@ -30,7 +31,7 @@ MIN_SIDE = 32
 @lru_cache(maxsize=4)
 def _shared_model(folder: Path, mtime: float, device: str):
     model, config, meta = load_detector(folder)
-    return model.to(device), config, meta
+    return for_inference(model.to(device), device), config, meta
 
 
 def check_frame(frame: RGBDFrame) -> bool:

@@ -129,12 +129,13 @@ def cmd_export_detector(args: argparse.Namespace) -> int:
 
 def cmd_eval_detector(args: argparse.Namespace) -> int:
     from harvest_bt.detection.checkpoints import DetectorCheckpointError, load_detector, resolve_detector
+    from harvest_bt.detection.inference import for_inference
     from harvest_bt.learning.detection.coco import CocoError, load_coco
     from harvest_bt.learning.detection.metrics import evaluate_detector
     from harvest_bt.learning.detection.report import write_report
 
     try:
-        model, _config, _meta = load_detector(args.checkpoint)
+        model = for_inference(load_detector(args.checkpoint)[0])  # the network as the driver runs it
         data = load_coco(args.coco, args.images, allow_missing_keypoints=True)
         evaluation, predictions = evaluate_detector(model, data, c_min=args.c_min, max_images=args.max_images,
                                                     progress=True, keep_predictions=True)

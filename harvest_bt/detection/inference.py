@@ -21,6 +21,32 @@ from harvest_bt.types import Detection
 PIXEL_CENTRE = 0.5
 
 
+def for_inference(model, device: str = "cpu"):
+    """``model`` (eval mode) made faster to run and no longer trainable: every BatchNorm that follows
+    a convolution is folded into it (its statistics and affine are constants once trained), and on
+    the CPU the weights take the channels-last layout, which oneDNN's convolutions run without
+    reordering every feature map (docs/design.md §12 gives the saving). The outputs are the same up
+    to float rounding. Returns the model (changed in place); anything that is not a torch module is
+    returned as it is."""
+    import torch
+    from torch import nn
+    from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+    if not isinstance(model, nn.Module):
+        return model
+    model.eval()
+    for module in model.modules():
+        names = list(module._modules)
+        for conv_name, norm_name in zip(names, names[1:]):
+            conv, norm = module._modules[conv_name], module._modules[norm_name]
+            if type(conv) is nn.Conv2d and type(norm) is nn.BatchNorm2d and norm.track_running_stats:
+                module._modules[conv_name] = fuse_conv_bn_eval(conv, norm)
+                module._modules[norm_name] = nn.Identity()
+    if torch.device(device).type == "cpu":
+        model.to(memory_format=torch.channels_last)
+    return model
+
+
 def image_tensor(rgb: np.ndarray):
     """uint8 H×W×3 → float32 3×H×W in [0, 1] (what the network takes)."""
     import torch

@@ -9,7 +9,7 @@ import torch
 
 from harvest_bt.detection.checkpoints import (DetectorCheckpointError, load_detector, resolve_detector,
                                               save_detector, shipped_detectors)
-from harvest_bt.detection.inference import PIXEL_CENTRE, expected_keypoints, predict, to_detections
+from harvest_bt.detection.inference import PIXEL_CENTRE, expected_keypoints, for_inference, predict, to_detections
 from harvest_bt.detection.model import BACKBONES, DetectorConfig, build_model, config_for
 from tiny_detector import TINY
 
@@ -92,6 +92,37 @@ def test_predict_decodes_keypoints_from_the_heatmaps_by_the_configured_rule():
     model.keypoint_decode = "argmax"  # torchvision's own decoding, untouched
     argmax = out["keypoints"][:, 0, :2].numpy() - PIXEL_CENTRE
     assert np.allclose(sorted(d.u.tolist() for d in predict(model, rgb)), sorted(argmax.tolist()), atol=1e-4)
+
+
+def test_for_inference_folds_batchnorm_and_keeps_the_outputs():
+    import copy
+
+    torch.manual_seed(0)
+    model = build_model(TINY).eval()
+    norms = [m for m in model.modules() if isinstance(m, torch.nn.BatchNorm2d)]
+    assert norms
+    for norm in norms:  # trained-looking statistics and affine, so the fold has something to fold
+        norm.running_mean.uniform_(-0.5, 0.5)
+        norm.running_var.uniform_(0.5, 2.0)
+        norm.weight.data.uniform_(0.5, 1.5)
+        norm.bias.data.uniform_(-0.2, 0.2)
+    model.roi_heads.box_predictor.cls_score.bias.data = torch.tensor([0.0, 5.0])  # some detections
+    ready = for_inference(copy.deepcopy(model))
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in ready.modules())
+    assert all(m.weight.is_contiguous(memory_format=torch.channels_last)
+               for m in ready.modules() if isinstance(m, torch.nn.Conv2d))
+    image = torch.rand(1, 3, 64, 80)
+    with torch.inference_mode():
+        want, got = model.backbone(image), ready.backbone(image)
+    assert all(torch.allclose(want[k], got[k], atol=1e-4, rtol=1e-4) for k in want)
+    rgb = np.random.default_rng(1).integers(0, 255, (60, 80, 3), dtype=np.uint8)
+    before, after = predict(model, rgb), predict(ready, rgb)
+    assert before and len(before) == len(after)
+    for a, b in zip(before, after):
+        assert a.confidence == pytest.approx(b.confidence, abs=1e-4) and np.allclose(a.u, b.u, atol=1e-3)
+        assert np.count_nonzero(a.mask != b.mask) <= 2
+    stand_in = object()
+    assert for_inference(stand_in) is stand_in
 
 
 def test_outputs_become_detections_in_the_methods_pixel_convention():
