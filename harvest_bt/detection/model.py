@@ -111,8 +111,9 @@ def _backbone(config: DetectorConfig):
     if family.startswith("resnet"):
         return resnet_fpn_backbone(backbone_name=family, weights=None, norm_layer=nn.BatchNorm2d, trainable_layers=5)
     body = mobilenet_v3_large(weights=None, norm_layer=nn.BatchNorm2d)
-    # The stages of stride 8, 16 and 32 (torchvision's default returns only the last two, which are
-    # too coarse for a fruit 10 px across at the network's resolution).
+    # The outputs of the blocks that open the stride-16 and stride-32 stages and of the last block:
+    # strides 16, 32 and 32 (torchvision's default returns only the last two, both at stride 32, too
+    # coarse for a fruit 10 px across at the network's resolution).
     stage_indices = [0] + [i for i, b in enumerate(body.features) if getattr(b, "_is_cn", False)] + [len(body.features) - 1]
     returned = [len(stage_indices) - 3, len(stage_indices) - 2, len(stage_indices) - 1]
     return _mobilenet_extractor(body, True, trainable_layers=len(stage_indices), returned_layers=returned)
