@@ -1,4 +1,4 @@
-"""The layout generator: a seeded random canopy, and the mixed canopies demonstrations are collected on.
+"""The layout generator: a seeded random canopy (demonstrations draw its arguments from :mod:`.canopies`).
 
 :func:`generate_layout` hangs oranges (r = 35–40 mm) from branches growing from the trunk (x ≈ 1.0 m)
 towards the robot: centres 0.54–0.80 m from the base axis, |y| ≤ 0.33 m, 0.30–0.72 m high, and only
@@ -357,21 +357,3 @@ def generate_layout(seed: int, n_fruits: int = 6, leaf_density: float = 0.35, *,
 #: their types.
 GENERATOR_PARAMS: dict[str, type] = {"n_fruits": int, "leaf_density": float, "cluster": float,
                                      "pull_force": float, "front_leaves": int}
-
-#: The canopies demonstrations are collected on (:func:`mixed_canopy_params`): the range the four
-#: evaluation layouts span — 5 to 7 fruits, sparse (leaf density 0.1) to dense (0.85) foliage, a
-#: quarter of the canopies clustered (fruit behind fruit, like ``clustered``'s 0.8).
-MIXED_CANOPY = {"n_fruits": (5, 7), "leaf_density": (0.05, 0.9), "clustered_share": 0.25, "cluster": (0.5, 0.9)}
-
-
-def mixed_canopy_params(seed: int) -> dict[str, Any]:
-    """Generator arguments for one demonstration canopy, drawn from :data:`MIXED_CANOPY` by ``seed``
-    (same seed → same arguments). Without them every generated layout has :func:`generate_layout`'s
-    defaults (6 fruits, leaf density 0.35, no clusters), so a policy never sees dense or clustered
-    foliage before it is evaluated on it."""
-    rng = np.random.default_rng([int(seed), 0xCA40])
-    low, high = MIXED_CANOPY["n_fruits"]
-    clustered = bool(rng.random() < MIXED_CANOPY["clustered_share"])
-    return {"n_fruits": int(rng.integers(low, high + 1)),
-            "leaf_density": round(float(rng.uniform(*MIXED_CANOPY["leaf_density"])), 3),
-            "cluster": round(float(rng.uniform(*MIXED_CANOPY["cluster"])), 3) if clustered else 0.0}

@@ -461,10 +461,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the generated layouts")
     p.add_argument("--profile", default="sim",
                    help="driver profile name or file (default: sim; its 'demonstrator' options drive the demonstrations)")
-    p.add_argument("--layouts", choices=("mixed", "fixed"), default="mixed",
+    from harvest_bt.drivers.sim.canopies import LAYOUT_CHOICES
+
+    p.add_argument("--layouts", choices=LAYOUT_CHOICES, default="mixed",
                    help="canopies of the tries: 'mixed' (default) draws each one's fruit count, leaf density and "
-                        "clustering from the range of the four evaluation layouts; 'fixed' uses the generator's "
-                        "defaults (6 fruits, leaf density 0.35, no clusters; datasets collected before 'mixed')")
+                        "clustering from the range of the four evaluation layouts; 'occluded' puts every fruit "
+                        "behind 2-4 front leaves (the occlusion experiment's hard end, its seeds never used); "
+                        "'fixed' uses the generator's defaults (6 fruits, leaf density 0.35, no clusters; "
+                        "datasets collected before 'mixed')")
     p.add_argument("--attempts", type=int, default=1, metavar="N",
                    help="attempts per canopy (default 1: a first attempt on a fresh canopy); N > 1 runs the harvest "
                         "tree on to N attempts and keeps every successful one as an episode (with --learner: every "

@@ -1,11 +1,12 @@
-"""The layout generator: determinism, argument checks, geometry, reach, front leaves, mixed canopies."""
+"""The layout generator: determinism, argument checks, geometry, reach, front leaves; the canopy distributions."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from harvest_bt.drivers.sim.generator import MIXED_CANOPY, generate_layout, mixed_canopy_params, reachable
+from harvest_bt.drivers.sim.canopies import MIXED_CANOPY, OCCLUDED_CANOPY, canopy_params, mixed_canopy_params
+from harvest_bt.drivers.sim.generator import generate_layout, reachable
 from harvest_bt.drivers.sim.groundtruth import annotated_harvest_point
 from harvest_bt.drivers.sim.layout import Layout, point_segment_distance
 from harvest_bt.drivers.sim.presets import PRESET_PARAMS, PRESETS, list_layouts, preset
@@ -136,3 +137,27 @@ def test_mixed_canopies_span_the_evaluation_layouts():
         assert MIXED_CANOPY["leaf_density"][0] <= preset["leaf_density"] <= MIXED_CANOPY["leaf_density"][1]
         assert preset.get("cluster", 0.0) == 0.0 or MIXED_CANOPY["cluster"][0] <= preset["cluster"] <= MIXED_CANOPY["cluster"][1]
     assert sum(p["leaf_density"] > 0.75 for p in drawn) > 40  # dense canopies too, not only the default 0.35
+
+
+def test_occluded_canopies_put_every_fruit_behind_two_to_four_leaves():
+    drawn = [canopy_params("occluded", seed) for seed in range(400)]
+    assert canopy_params("occluded", 17) == canopy_params("occluded", 17) and drawn[:5] != drawn[5:10]
+    levels = {k: sum(p["front_leaves"] == k for p in drawn) for k in (2, 3, 4)}
+    assert sum(levels.values()) == 400 and levels[4] > levels[3] > 60 and levels[2] > 60, levels
+    assert all(5 <= p["n_fruits"] <= 7 and 0.6 <= p["leaf_density"] <= 1.0 and "cluster" not in p for p in drawn)
+    assert set(OCCLUDED_CANOPY["front_leaves"]) == {2, 3, 4}
+    # the drawn arguments build layouts, every fruit behind that many front leaves
+    for seed in range(3):
+        params = canopy_params("occluded", seed)
+        layout = generate_layout(seed, **params)
+        bare = generate_layout(seed, **{**params, "front_leaves": 0})
+        assert layout.fruits == bare.fruits and len(layout.fruits) == params["n_fruits"]
+        placed, asked = len(layout.leaves) - len(bare.leaves), params["front_leaves"] * len(layout.fruits)
+        assert asked - 2 <= placed <= asked  # a leaf with no room left is not placed
+
+
+def test_canopy_choices():
+    assert canopy_params("fixed", 3) is None
+    assert canopy_params("mixed", 3) == mixed_canopy_params(3)
+    with pytest.raises(ValueError, match="layouts must be one of mixed, occluded, fixed, got 'jungle'"):
+        canopy_params("jungle", 3)

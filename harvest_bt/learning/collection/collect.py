@@ -2,10 +2,11 @@
 
 ``collect(out_dir, episodes)`` makes ``episodes`` demonstrations (the paper's 100). Try ``i`` = 0, 1, …
 builds the sim profile on a layout generated from a seed derived from ``(seed, i)`` (never one of the
-four evaluation presets: the paper rehangs the fruit between layouts) — with ``layouts: mixed`` (the
-default) its fruit count, leaf density and clustering drawn from the range the four evaluation layouts
-span (:func:`~harvest_bt.drivers.sim.generator.mixed_canopy_params`), with ``fixed`` the generator's
-defaults for every try (6 fruits, leaf density 0.35, no clusters) — runs the ``harvest`` tree with
+four evaluation presets: the paper rehangs the fruit between layouts) — its generator arguments drawn
+by that seed from a canopy distribution (:mod:`harvest_bt.drivers.sim.canopies`: ``layouts: mixed``,
+the default, the range the four evaluation layouts span; ``occluded``, every fruit behind 2–4 front
+leaves), or with ``fixed`` the generator's defaults for every try (6 fruits, leaf density 0.35, no
+clusters) — runs the ``harvest`` tree with
 ``max_attempts: 1`` — one attempt on the fruit the scheduler picks, e_t from the same detector →
 candidates → scheduler → persistence pipeline as at deployment — and records one frame per executed
 policy action (:class:`~.recorder.DemoRecorder`). The attempt becomes one LeRobot episode only when
@@ -76,7 +77,7 @@ import numpy as np
 
 from harvest_bt.drivers.detectors import detector_type, make_learned_detector
 from harvest_bt.interrupts import interrupts_deferred, sigterm_as_interrupt
-from harvest_bt.drivers.sim.generator import MIXED_CANOPY, mixed_canopy_params
+from harvest_bt.drivers.sim.canopies import CANOPIES, LAYOUT_CHOICES, canopy_params
 from harvest_bt.policy.features import DEFAULT_IMAGE_SHAPE
 from harvest_bt.session import Session
 
@@ -110,8 +111,8 @@ OPTIONS = {
     "params": None,                       # tree parameter overrides (max_attempts is ``attempts``)
     "attempts": 1,                        # attempts per canopy: 1 = a first attempt on a fresh canopy; N > 1 runs
                                           # the harvest tree on to N attempts and keeps every successful one
-    "layouts": "mixed",                   # "mixed": each try's canopy drawn from MIXED_CANOPY (sparse to dense,
-                                          # some clustered); "fixed": the generator's defaults for every try
+    "layouts": "mixed",                   # each try's canopy drawn from a named distribution (drivers/sim/canopies.py:
+                                          # "mixed", "occluded") or "fixed": the generator's defaults for every try
     "targets": "varied",                  # "varied": every other try picks the nearest fruit (w_o = 0);
                                           # "scheduler": always the eq. (8) choice (least occluded first)
     "trees": None,                        # extra tree files/dirs, as `--trees`
@@ -215,8 +216,8 @@ def _run_try(index: int, seed: int, session: Session, settings: dict[str, Any], 
     t0 = time.perf_counter()
     result = _Try(index=index, seed=seed)
     edits: dict[str, Any] = {"layout": None}  # generated from the seed
-    if settings["layouts"] == "mixed":
-        result.layout_params = mixed_canopy_params(seed)
+    result.layout_params = canopy_params(settings["layouts"], seed)
+    if result.layout_params is not None:
         edits["layout_params"] = dict(result.layout_params)
     if "policy" in session.profile.config:
         edits["policy"] = {"type": "demonstrator"}  # the demonstrations are the scripted demonstrator's
@@ -353,8 +354,8 @@ def _settings(seed: int, options: dict[str, Any]) -> dict[str, Any]:
     if attempts > 1 and offset is not None:
         raise ValueError("offset recovery demonstrations take one attempt per canopy (attempts 1; the offset is "
                          f"drawn per try), got attempts {attempts}")
-    if settings["layouts"] not in ("mixed", "fixed"):
-        raise ValueError(f"layouts must be 'mixed' or 'fixed', got {settings['layouts']!r}")
+    if settings["layouts"] not in LAYOUT_CHOICES:
+        raise ValueError(f"layouts must be one of {', '.join(LAYOUT_CHOICES)}, got {settings['layouts']!r}")
     if settings["targets"] not in ("varied", "scheduler"):
         raise ValueError(f"targets must be 'varied' or 'scheduler', got {settings['targets']!r}")
     handover = settings["handover"]
@@ -411,7 +412,7 @@ def _layouts_identity(settings: dict[str, Any]) -> dict[str, Any]:
     with ``layouts: fixed``)."""
     if settings["layouts"] == "fixed":
         return {}
-    return {"layouts": settings["layouts"], "canopy": json.loads(json.dumps(MIXED_CANOPY))}
+    return {"layouts": settings["layouts"], "canopy": json.loads(json.dumps(CANOPIES[settings["layouts"]]))}
 
 
 def _learner_identity(settings: dict[str, Any]) -> dict[str, Any]:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from conftest import GROUND_TRUTH, sim_profile
-from harvest_bt.drivers.sim.generator import mixed_canopy_params
+from harvest_bt.drivers.sim.canopies import mixed_canopy_params
 from harvest_bt.learning.collection.collect import PRESET_SEEDS, CollectReport, episode_seed
 from harvest_bt.learning.collection.collect import collect as _collect
 from harvest_bt.learning.collection.dataset import CHECKPOINT_FILE, LOG_FILE
@@ -184,7 +184,9 @@ def test_collect_loads_in_lerobot_and_resumes(tmp_path):
         collect(root, 3, progress=False, image_shpae=SHAPE)
     with pytest.raises(ValueError, match="layouts: 'mixed' → None"):  # collected on mixed canopies
         collect(root, 3, seed=0, progress=False, image_shape=SHAPE, layouts="fixed")
-    with pytest.raises(ValueError, match="layouts must be 'mixed' or 'fixed', got 'jungle'"):
+    with pytest.raises(ValueError, match="layouts: 'mixed' → 'occluded'"):
+        collect(root, 3, seed=0, progress=False, image_shape=SHAPE, layouts="occluded")
+    with pytest.raises(ValueError, match="layouts must be one of mixed, occluded, fixed, got 'jungle'"):
         collect(root, 3, seed=0, progress=False, image_shape=SHAPE, layouts="jungle")
 
     more = collect(root, 3, seed=0, progress=False, image_shape=SHAPE)
