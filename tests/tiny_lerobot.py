@@ -42,17 +42,21 @@ def features(shape: tuple[int, int] = SHAPE, masks: bool = False, use_videos: bo
 
 
 def make_dataset(root: Path, episodes: int = 3, frames: int = 30, shape: tuple[int, int] = SHAPE, seed: int = 0,
-                 masks: bool = False, noise: bool = True) -> Path:
+                 masks: bool = False, noise: bool = True, sessions: int = 1) -> Path:
     """Synthetic demonstrations: per episode a harvest point P; the TCP starts at the origin and moves
     by a = 0.1 P every step, the gripper open for the first two thirds; e_t = [P − p, P, v = 1,
     ĉ = 0.9] (v and ĉ constant), x_t = [p, 0, g]. The image is noise (or grey: ``noise=False``): the
-    action chunk is a function of e_t only."""
+    action chunk is a function of e_t only. ``sessions`` > 1 writes the episodes in that many
+    finalize/resume sessions, as ``collect`` does (one episode-metadata file each)."""
     from lerobot.datasets import LeRobotDataset
 
     rng = np.random.default_rng(seed)
     ds = LeRobotDataset.create(repo_id=REPO, fps=12, features=features(shape, masks), root=root,
                                use_videos=False)
-    for _ in range(episodes):
+    for episode in range(episodes):
+        if episode and sessions > 1 and episode % -(-episodes // sessions) == 0:
+            ds.finalize()
+            ds = LeRobotDataset.resume(REPO, root=root)
         P = rng.uniform(-0.1, 0.1, 3)
         p, g = np.zeros(3), 1.0
         for t in range(frames):

@@ -63,3 +63,32 @@ def test_merge_datasets_command(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("harvest-bt: error:") and "masks" in err[0]
 
+
+
+def test_a_merged_dataset_merges_again(tmp_path):
+    # collections write one episode-metadata file per finalize/resume session; LeRobot packs them
+    # into one file but offsets their file index as if not (harvest_bt.learning.collection.merge)
+    a = make_dataset(tmp_path / "a", episodes=3, frames=6, seed=1, sessions=3)
+    b = make_dataset(tmp_path / "b", episodes=2, frames=5, seed=2, sessions=2)
+    c = make_dataset(tmp_path / "c", episodes=1, frames=4, seed=3)
+    assert len(list((a / "meta" / "episodes").rglob("*.parquet"))) == 3
+    merge_datasets([a, b], tmp_path / "ab", repo_id=REPO)
+    report = merge_datasets([tmp_path / "ab", c], tmp_path / "abc", repo_id=REPO)
+    assert (report.episodes, report.frames) == (6, 3 * 6 + 2 * 5 + 4)
+    merged, dc = load(tmp_path / "abc"), load(c)
+    cols = merged.hf_dataset.with_format("numpy")
+    assert np.array_equal(np.asarray(cols["episode_index"]), np.repeat(np.arange(6), [6, 6, 6, 5, 5, 4]))
+    key = "observation.environment_state"
+    assert np.allclose(merged[merged.num_frames - 1][key], dc[3][key])
+
+
+def test_a_merge_with_lerobots_stale_index_is_refused_in_one_line(tmp_path):
+    from lerobot.datasets.aggregate import aggregate_datasets
+
+    a = make_dataset(tmp_path / "a", episodes=2, frames=5, seed=1, sessions=2)
+    b = make_dataset(tmp_path / "b", episodes=2, frames=5, seed=2, sessions=2)
+    aggregate_datasets(repo_ids=[REPO, REPO], aggr_repo_id=REPO, roots=[a, b], aggr_root=tmp_path / "stale")
+    with pytest.raises(ValueError, match=r"stale: its episode metadata names meta/episodes/chunk-000/file-00\d"
+                                         r".parquet, which it does not have .* merge its sources instead") as err:
+        merge_datasets([tmp_path / "stale", a], tmp_path / "out", repo_id=REPO)
+    assert "\n" not in str(err.value) and not (tmp_path / "out").exists()
