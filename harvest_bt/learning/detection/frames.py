@@ -3,7 +3,7 @@
 
 Each *canopy* ``i`` of a dataset seeded ``seed`` is a layout generated from
 :func:`canopy_seed` ``(seed, i)`` with the demonstrations' mix of canopies (sparse to dense, some
-clustered: :func:`~harvest_bt.drivers.sim.generator.mixed_canopy_params`), a randomised look
+clustered: :func:`~harvest_bt.drivers.sim.canopies.mixed_canopy_params`), a randomised look
 (:mod:`harvest_bt.drivers.sim.appearance`; a share of canopies keep the default look the deployed
 sim has) and ``frames_per_canopy`` views of it, from where the deployed camera looks:
 
@@ -182,7 +182,7 @@ def _read_partial(out: Path) -> dict[int, dict[str, Any]]:
 
 def _canopy_plan(seed: int, index: int, opts: FrameOptions) -> dict[str, Any]:
     """Layout seed, look and view source of canopy ``index`` (a function of (seed, index) only)."""
-    from harvest_bt.drivers.sim.generator import mixed_canopy_params
+    from harvest_bt.drivers.sim.canopies import mixed_canopy_params
 
     layout_seed = canopy_seed(seed, index)
     rng = np.random.default_rng([layout_seed, 0x51E])
