@@ -62,11 +62,16 @@ def occluded_canopy_params(seed: int) -> dict[str, Any]:
 _DRAWS = {"mixed": mixed_canopy_params, "occluded": occluded_canopy_params}
 
 
+def check_layouts(layouts: str) -> str:
+    """``layouts`` when it is one of :data:`LAYOUT_CHOICES`; else a one-line ValueError naming it."""
+    if layouts not in LAYOUT_CHOICES:
+        raise ValueError(f"layouts must be one of {', '.join(LAYOUT_CHOICES)}, got {layouts!r}")
+    return layouts
+
+
 def canopy_params(layouts: str, seed: int) -> dict[str, Any] | None:
     """The generator arguments of the try seeded ``seed`` under ``layouts`` (one of
     :data:`LAYOUT_CHOICES`); None for ``fixed``. ValueError naming the value for anything else."""
-    if layouts == "fixed":
+    if check_layouts(layouts) == "fixed":
         return None
-    if layouts not in _DRAWS:
-        raise ValueError(f"layouts must be one of {', '.join(LAYOUT_CHOICES)}, got {layouts!r}")
     return _DRAWS[layouts](seed)

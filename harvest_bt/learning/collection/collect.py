@@ -77,7 +77,7 @@ import numpy as np
 
 from harvest_bt.drivers.detectors import detector_type, make_learned_detector
 from harvest_bt.interrupts import interrupts_deferred, sigterm_as_interrupt
-from harvest_bt.drivers.sim.canopies import CANOPIES, LAYOUT_CHOICES, canopy_params
+from harvest_bt.drivers.sim.canopies import CANOPIES, canopy_params, check_layouts
 from harvest_bt.policy.features import DEFAULT_IMAGE_SHAPE
 from harvest_bt.session import Session
 
@@ -354,8 +354,7 @@ def _settings(seed: int, options: dict[str, Any]) -> dict[str, Any]:
     if attempts > 1 and offset is not None:
         raise ValueError("offset recovery demonstrations take one attempt per canopy (attempts 1; the offset is "
                          f"drawn per try), got attempts {attempts}")
-    if settings["layouts"] not in LAYOUT_CHOICES:
-        raise ValueError(f"layouts must be one of {', '.join(LAYOUT_CHOICES)}, got {settings['layouts']!r}")
+    check_layouts(settings["layouts"])
     if settings["targets"] not in ("varied", "scheduler"):
         raise ValueError(f"targets must be 'varied' or 'scheduler', got {settings['targets']!r}")
     handover = settings["handover"]

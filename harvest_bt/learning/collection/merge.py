@@ -79,8 +79,9 @@ def check_episode_index(root: Path) -> None:
     """A one-line ValueError when the episode metadata of ``root`` names files it does not have."""
     import pyarrow.parquet as pq
 
-    present = {(chunk, file) for _, chunk, file in _episode_files(root)}
-    for path, _, _ in _episode_files(root):
+    files = _episode_files(root)
+    present = {(chunk, file) for _, chunk, file in files}
+    for path, _, _ in files:
         table = pq.read_table(path, columns=list(_META_COLUMNS))
         named = set(zip(*(table.column(c).to_pylist() for c in _META_COLUMNS), strict=True))
         if named - present:
