@@ -43,13 +43,15 @@ class ScriptedDemonstrator:
                  rot_speed: float = 0.8, final_speed: float = 0.03, slow_zone: float = 0.08,
                  standoff: float = SCHEDULING.standoff, grasp_depth: float = 0.035,
                  align_tolerance: float = 0.01, close_tolerance: float = 0.006, noise: float = 0.0,
-                 turn_zone: float = 0.0, seed: int | None = None) -> None:
+                 turn_zone: float = 0.0, part_at: float = 0.0, part_opening: float = 0.1,
+                 grip_rate: float = 2.0, seed: int | None = None) -> None:
         self.chunk_size, self.control_rate = chunk_size, control_rate
         self.step, self.rot_step = speed / control_rate, rot_speed / control_rate
         self.final_step, self.slow_zone = final_speed / control_rate, slow_zone
         self.standoff, self.grasp_depth = standoff, grasp_depth
         self.align_tolerance, self.close_tolerance, self.noise = align_tolerance, close_tolerance, noise
         self.turn_zone = turn_zone
+        self.part_at, self.part_opening, self.grip_step = part_at, part_opening, grip_rate / control_rate
         self.seed = seed
         self.rng = np.random.default_rng(seed)
 
@@ -65,6 +67,7 @@ class ScriptedDemonstrator:
         R_goal = grasp_orientation(axis)
         p = np.asarray(x_t[:3], float).copy()
         R = rotvec_to_matrix(np.asarray(x_t[3:6], float))
+        g = float(x_t[6])
         closing = False
         coming_in = self._on_line(p, P, axis, self.align_tolerance * 2.0)
         chunk = np.zeros((self.chunk_size, 7))
@@ -73,14 +76,25 @@ class ScriptedDemonstrator:
             closing = closing or np.linalg.norm(goal - p) <= self.close_tolerance
             target = goal if coming_in else pre
             step = self.final_step if coming_in and np.linalg.norm(goal - p) <= self.slow_zone else self.step
-            delta = np.zeros(3) if closing else self._towards(p, target, step)
-            if self.noise > 0 and not closing:
+            grip, hold = (0.0, closing) if closing else self._parting(p, P, axis, g, coming_in)
+            delta = np.zeros(3) if hold else self._towards(p, target, step)
+            if self.noise > 0 and not hold:
                 delta = delta + self.rng.normal(0.0, self.noise, 3)
             d_rot = self._rotation_towards(R, R_goal) if np.linalg.norm(goal - p) > self.turn_zone else np.zeros(3)
-            chunk[i, :3], chunk[i, 3:6], chunk[i, 6] = delta, d_rot, 0.0 if closing else 1.0
+            chunk[i, :3], chunk[i, 3:6], chunk[i, 6] = delta, d_rot, grip
             p = p + delta
             R = rotvec_to_matrix(d_rot) @ R
+            g = g + float(np.clip(grip - g, -self.grip_step, self.grip_step))
         return chunk
+
+    def _parting(self, p: np.ndarray, P: np.ndarray, axis: np.ndarray, g: float, coming_in: bool) -> tuple[float, bool]:
+        """(gripper command, hold still) before the close: fingers open everywhere, or with ``part_at``
+        nearly closed until the TCP is ``part_at`` before P̂ on the line, held there while they open."""
+        if self.part_at <= 0:
+            return 1.0, False
+        if (p - P) @ axis < -self.part_at or not coming_in:
+            return self.part_opening, coming_in and g > self.part_opening + 0.1
+        return 1.0, g < 0.95
 
     def _on_line(self, p: np.ndarray, P: np.ndarray, axis: np.ndarray, tolerance: float) -> bool:
         """Within ``tolerance`` of the approach line, on the robot's side of the pre-grasp point or past it."""

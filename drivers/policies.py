@@ -28,6 +28,8 @@ DEMONSTRATOR_OPTIONS = Section({
     "grasp_depth": value(float, description="m past the harvest point"),
     "align_tolerance": value(float, 0.0, description="m"), "close_tolerance": value(float, 0.0, description="m"),
     "noise": value(float, 0.0, description="m per action"), "turn_zone": value(float, 0.0, description="m"),
+    "part_at": value(float, 0.0, description="m before the harvest point"), "part_opening": value(float, 0.0, 1.0),
+    "grip_rate": value(float, 0.0, description="gripper opening per second"),
     "seed": value(int, 0),
 })
 #: a profile's ``policy`` entry

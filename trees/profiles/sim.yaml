@@ -11,5 +11,5 @@ config:
                             # {type: ground_truth}: the renderer's masks and harvest points, 1 px noise, 5 % dropout
   lost_frame_rate: 0.0
   policy: {type: act, checkpoint: "shipped:hp-act"}   # harvest_bt/models/hp-act (MODEL_CARD.md); or {type: demonstrator}
-  demonstrator: {speed: 0.08, noise: 0.0, rot_speed: 0.2, turn_zone: 0.08}  # the scripted demonstrator's options
+  demonstrator: {speed: 0.08, noise: 0.0, rot_speed: 0.2, turn_zone: 0.08, part_at: 0.04}  # the scripted demonstrator's options
                             # (collect, --policy demonstrator): it turns the hand slowly on the way in, never within 8 cm of the grasp
