@@ -35,6 +35,15 @@ class ScriptedDemonstrator:
     the way in and does not twist it among the leaves, where the turning fingers push the fruit off
     its stem (what knocked it off when the demonstrator took over from a learned policy that had come
     in with its hand 10–20° off, :mod:`harvest_bt.learning.collection.handover`); 0 turns it anywhere.
+
+    ``part_at`` (m; 0: off) parts the leaves in front of the fruit, as a picker's fingers do: the
+    hand comes in with the fingers nearly closed (``part_opening``), narrow enough for the gap between
+    the leaves, stops ``part_at`` before P̂ (TCP; the fingertips 2 cm further, behind the leaf plane)
+    and opens there, so the fingers push the leaves aside instead of pressing them into the fruit;
+    then it comes in open and closes. It stands still while the fingers close or open (``grip_rate``:
+    opening per second, the gripper's speed, as the chunk's own estimate; the next query reads the
+    true opening from x_t). Open fingers pushed through front leaves wedge them against the fruit
+    and knock it off (docs/design.md §7: what parting gained on the heavily occluded).
     """
 
     name = "scripted-demonstrator"

@@ -30,6 +30,8 @@ def test_the_trees_control_rate_reaches_the_drivers_and_the_policies_it_makes(li
     demonstrator = session.make_policy({"type": "demonstrator", "speed": 0.06}, seed=1)
     assert isinstance(demonstrator, ScriptedDemonstrator)
     assert demonstrator.control_rate == 6.0 and demonstrator.step == pytest.approx(0.01)
+    parting = session.make_policy({"type": "demonstrator", "part_at": 0.04, "grip_rate": 3.0}, seed=1)
+    assert parting.part_at == 0.04 and parting.grip_step == pytest.approx(0.5)  # opening per control period
     assert Session.create("harvest", "mock", library=library).control_rate == 12.0  # trees/params.yaml
 
 

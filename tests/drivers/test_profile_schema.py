@@ -50,6 +50,8 @@ def test_the_shipped_profiles_fit_their_schemas():
     ({"camera": {"widht": 640}}, "config.camera: unknown key 'widht' (did you mean 'width'?)"),
     ({"layout": "moderat"}, "config.layout = 'moderat' is not one of"),
     ({"policy": {"type": "act", "checkpint": "x"}}, "config.policy: unknown key 'checkpint'"),
+    ({"demonstrator": {"part_at": -0.04}}, "config.demonstrator.part_at = -0.04 is below the minimum 0.0"),
+    ({"demonstrator": {"part_opening": 1.5}}, "config.demonstrator.part_opening = 1.5 is above the maximum 1.0"),
 ])
 def test_a_bad_sim_profile_is_refused_before_any_driver(config, says):
     profile = load_profile("sim").with_config(config)

@@ -72,3 +72,61 @@ def test_within_the_turn_zone_the_hand_keeps_its_orientation():
     turned = np.linalg.norm(chunk[:, 3:6], axis=1)
     assert np.isclose(turned[0], 0.2 / 12.0)  # 0.2 rad/s at 12 Hz while far
     assert np.isclose(turned.sum(), np.radians(15.0), atol=1e-6)  # and all of the 15° before the zone
+
+
+def rollout_with_gripper(policy, P, p, g, queries=10, k=50, rate=2.0 / 12.0):
+    """Like :func:`rollout`, with a gripper that follows its command at ``rate`` per action; returns
+    positions, the commands and the openings after each action."""
+    p, R = p.copy(), R_HOME.copy()
+    ps, cmds, gs = [p.copy()], [], [g]
+    for _ in range(queries):
+        chunk = policy.predict(None, ee_state(p, R, g), harvest_point_state(P, p, True, 0.9))
+        for a in chunk[:k]:
+            p = p + a[:3]
+            R = rotvec_to_matrix(a[3:6]) @ R
+            g = g + float(np.clip(a[6] - g, -rate, rate))
+            ps.append(p.copy())
+            cmds.append(a[6])
+            gs.append(g)
+    return np.array(ps), np.array(cmds), np.array(gs)
+
+
+def test_parting_comes_in_nearly_closed_opens_before_the_fruit_then_closes_on_it():
+    P = np.array([0.70, 0.15, 0.55])
+    axis = approach_axis(P)
+    policy = ScriptedDemonstrator(part_at=0.04, grip_rate=2.0)
+    ps, cmds, gs = rollout_with_gripper(policy, P, HOME, 1.0)
+    along = (ps - P) @ axis
+    close = int(np.argmax(cmds == 0.0))
+    assert cmds[close] == 0.0 and np.all(cmds[close:] == 0.0)  # it closes once, at the end
+    goal = P + policy.grasp_depth * axis
+    assert np.linalg.norm(ps[close] - goal) <= policy.close_tolerance + policy.step
+    before = np.arange(close)
+    # on the line and short of the part point the fingers are commanded nearly closed ...
+    short = before[(along[before] > -policy.standoff + 0.01) & (along[before] < -0.04 - 1e-9)]
+    assert short.size and np.all(cmds[short] == policy.part_opening)
+    # ... the hand waits at the part point (the step that reaches it may end one step past) until
+    # they are open, and goes further only open
+    past = before[along[before] > -0.04 + policy.step + 1e-9]
+    assert past.size and np.all(gs[past] >= 0.95) and np.all(cmds[past] == 1.0)
+    opening = before[(cmds[before] == 1.0) & (gs[before] < 0.95)]
+    assert opening.size >= 4  # 0.85 of travel at 2/s and 12 Hz: 5 periods standing still
+    assert np.allclose(ps[opening + 1], ps[opening])
+    assert np.isclose(along[opening[0]], -0.04, atol=policy.step)
+
+
+def test_parting_from_a_handover_closes_the_fingers_first_or_goes_on_open_past_the_part_point():
+    P = np.array([0.70, 0.15, 0.55])
+    axis = approach_axis(P)
+    policy = ScriptedDemonstrator(part_at=0.04)
+    on_line = P - 0.07 * axis  # on the line, 3 cm short of the part point, fingers open (a learner's state)
+    chunk = policy.predict(None, ee_state(on_line, grasp_orientation(axis), 1.0), harvest_point_state(P, on_line, True, 0.9))
+    assert np.all(chunk[:4, :3] == 0.0) and np.all(chunk[:4, 6] == policy.part_opening)  # stands while they close
+    assert np.linalg.norm(chunk[:, :3].sum(axis=0)) > 0.02  # then comes in
+    past = P - 0.02 * axis  # already past the part point, fingers open: straight in, open
+    chunk = policy.predict(None, ee_state(past, grasp_orientation(axis), 1.0), harvest_point_state(P, past, True, 0.9))
+    assert np.linalg.norm(chunk[0, :3]) > 0 and chunk[0, 6] == 1.0
+    # without part_at the fingers stay open until the close, whatever the opening
+    plain = ScriptedDemonstrator().predict(None, ee_state(on_line, grasp_orientation(axis), 0.1),
+                                           harvest_point_state(P, on_line, True, 0.9))
+    assert set(np.unique(plain[:, 6])) <= {0.0, 1.0} and plain[0, 6] == 1.0

@@ -166,6 +166,7 @@ def test_collect_with_a_learner_keeps_the_demonstrators_part_from_the_handover(t
     config = json.loads((recovery / "collect_config.json").read_text())
     assert config["learner"] == "shipped:hp-act" and config["handover"] == [20, 20]
     assert config["demonstrator"]["turn_zone"] == 0.08  # the sim profile's demonstrator, recorded
+    assert config["demonstrator"]["part_at"] == 0.04
     assert "learner" not in json.loads((plain / "collect_config.json").read_text())
     with pytest.raises(ValueError, match="other settings.*learner"):
         collect(recovery, 2, seed=3, progress=False, image_shape=SHAPE, masks=False)
