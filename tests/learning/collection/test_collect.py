@@ -104,7 +104,8 @@ def test_the_recorder_takes_what_the_policy_is_given_and_does_not_change_the_run
     # the held target changes only when tracking runs, i.e. at a query
     changed = np.nonzero(np.any(np.diff(env[:, 3:], axis=0) != 0, axis=1))[0] + 1
     assert set(changed) <= set(queries)
-    assert frames[-1].action[6] == 0.0 and frames[0].action[6] == 1.0  # opens on the way, closes at the end
+    g = np.array([f.action[6] for f in frames])  # the sim profile's demonstrator parts the leaves:
+    assert g[0] == pytest.approx(0.1) and (g[:-1] == 1.0).any() and g[-1] == 0.0  # nearly closed, open, closed
     # the same run without a recorder: the same attempt, to the millimetre and the tick
     plain_drivers = sim_drivers(seed)
     plain_drivers.detector.dropout = 0.0
