@@ -12,4 +12,5 @@ config:
   lost_frame_rate: 0.0
   policy: {type: act, checkpoint: "shipped:hp-act"}   # harvest_bt/models/hp-act (MODEL_CARD.md); or {type: demonstrator}
   demonstrator: {speed: 0.08, noise: 0.0, rot_speed: 0.2, turn_zone: 0.08, part_at: 0.04}  # the scripted demonstrator's options
-                            # (collect, --policy demonstrator): it turns the hand slowly on the way in, never within 8 cm of the grasp
+                            # (collect, --policy demonstrator): it turns the hand slowly on the way in, never within 8 cm of the grasp;
+                            # it comes in nearly closed and opens 4 cm before the harvest point, parting the leaves
