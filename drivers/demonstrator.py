@@ -43,7 +43,7 @@ class ScriptedDemonstrator:
     then it comes in open and closes. It stands still while the fingers close or open (``grip_rate``:
     opening per second, the gripper's speed, as the chunk's own estimate; the next query reads the
     true opening from x_t). Open fingers pushed through front leaves wedge them against the fruit
-    and knock it off (docs/design.md §7: what parting gained on the heavily occluded).
+    and knock it off (docs/design.md §7).
     """
 
     name = "scripted-demonstrator"
@@ -85,7 +85,7 @@ class ScriptedDemonstrator:
             closing = closing or np.linalg.norm(goal - p) <= self.close_tolerance
             target = goal if coming_in else pre
             step = self.final_step if coming_in and np.linalg.norm(goal - p) <= self.slow_zone else self.step
-            grip, hold = (0.0, closing) if closing else self._parting(p, P, axis, g, coming_in)
+            grip, hold = (0.0, True) if closing else self._parting(p, P, axis, g, coming_in)
             delta = np.zeros(3) if hold else self._towards(p, target, step)
             if self.noise > 0 and not hold:
                 delta = delta + self.rng.normal(0.0, self.noise, 3)
