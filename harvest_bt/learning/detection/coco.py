@@ -8,6 +8,13 @@ tight box ``[x, y, w, h]``, ``area``, and ``keypoints = [u, v, visibility]`` wit
 (outside the image; then u = v = 0). Keypoints are in COCO's pixel-index convention: pixel (i, j)
 has its centre at u = i, v = j, as OpenCV and the method's projections (eq. 5–6) have it.
 
+**Box-only labels** (what most users have: a detector's export, a labelling tool's boxes, the real
+photographs a grower labels): an annotation with no mask (``segmentation`` missing, null or ``[]``)
+and a box ``[x, y, w, h]`` of positive size is kept as a box (``has_mask`` False): it trains the box
+and class heads (and the keypoint head when it has a harvest point, as Ultralytics pose labels do),
+not the mask head, and is evaluated by box AP (docs/design.md §12). A missing keypoint is not an
+error there: no fruit without a mask is asked for one.
+
 What ``render-frames`` adds (a reader needs none of it): per image ``depth_file`` (16-bit PNG, depth
 × ``depth_scale`` = metres, 0 = no depth), ``intrinsics`` {fx, fy, cx, cy}, ``camera_pose`` (T_BC, 4×4),
 ``layout_seed``, ``source`` (where the view came from); per annotation ``occlusion`` (φ of eq. 7 from
@@ -59,20 +66,39 @@ def mask_bbox(mask: np.ndarray) -> list[float]:
 
 @dataclass
 class CocoAnnotation:
-    """One fruit: its mask (as stored: RLE or polygons), box, keypoint (u, v, visibility) or None
-    when the file gives none, and the extra fields render-frames writes."""
+    """One fruit: its mask (as stored: RLE or polygons; None for a box-only label), box, keypoint
+    (u, v, visibility) or None when the file gives none, and the file's other fields (render-frames'
+    extras, a labelling tool's ``attributes``)."""
 
     id: int
     segmentation: Any
-    bbox: list[float]
+    bbox: list[float] | None
     keypoint: tuple[float, float, int] | None
     extra: dict[str, Any] = field(default_factory=dict)
 
+    @property
+    def has_mask(self) -> bool:
+        """Whether the fruit is labelled with a mask (False: a box only)."""
+        return self.segmentation is not None
+
+    @property
+    def is_crowd(self) -> bool:
+        return bool(self.extra.get("iscrowd"))
+
+    def box(self, height: int, width: int) -> list[float]:
+        """The box [x, y, w, h] (pixel edges): the file's, else the mask's tight box."""
+        if self.bbox is not None:
+            return [float(b) for b in self.bbox]
+        return mask_bbox(self.mask(height, width))
+
     def mask(self, height: int, width: int) -> np.ndarray:
-        """The bool H×W mask (polygons and uncompressed RLE are converted)."""
+        """The bool H×W mask (polygons and uncompressed RLE are converted); a ValueError for a
+        box-only label (check :attr:`has_mask`)."""
         from pycocotools import mask as mask_utils
 
         seg = self.segmentation
+        if seg is None:
+            raise ValueError(f"annotation {self.id} is a box only: it has no mask")
         if isinstance(seg, list):                       # polygons
             rle = mask_utils.merge(mask_utils.frPyObjects(seg, height, width))
         elif isinstance(seg.get("counts"), list):       # uncompressed RLE
@@ -108,12 +134,14 @@ class CocoImage:
 
 @dataclass
 class CocoSet:
-    """A read dataset: its file, the images (in file order) and how many fruits had no keypoint."""
+    """A read dataset: its file, the images (in file order), how many fruits with a mask had no
+    keypoint and how many are labelled with a box only."""
 
     path: Path
     images: list[CocoImage]
     info: dict[str, Any]
     missing_keypoints: int = 0
+    box_only: int = 0
 
     def layout_seeds(self) -> set[int]:
         return {im.layout_seed for im in self.images if im.layout_seed is not None}
@@ -132,11 +160,12 @@ def load_coco(path: str | Path, images_dir: str | Path | None = None, allow_miss
     ``file_name``s. The one category named ``fruit`` (or the file's only category) is read; its
     ``harvest_point`` keypoint (or its only keypoint) is the harvest point.
 
-    A fruit without the keypoint (no ``keypoints``, or a category without a keypoint) is a
-    :class:`CocoError` naming it, unless ``allow_missing_keypoints``: then it is kept for the mask
-    and box losses only (its keypoint is None). Every other defect — not JSON, no images, an
-    annotation of an unknown image, a mask that is neither RLE nor polygons, a missing image file —
-    is a one-line CocoError too.
+    A fruit with a mask but without the keypoint (no ``keypoints``, or a category without a
+    keypoint) is a :class:`CocoError` naming it, unless ``allow_missing_keypoints``: then it is kept
+    for the mask and box losses only (its keypoint is None). A fruit with no mask and a box is a
+    box-only label (module doc). Every other defect — not JSON, no images, an annotation of an
+    unknown image, a mask that is neither RLE nor polygons, a box-only label without a usable box, a
+    missing image file — is a one-line CocoError too.
     """
     path = Path(path)
     base = Path(images_dir) if images_dir is not None else path.parent
@@ -162,7 +191,7 @@ def load_coco(path: str | Path, images_dir: str | Path | None = None, allow_miss
             raise _fail(path, f"image id {image_id} appears twice")
         extra = {k: v for k, v in im.items() if k not in ("id", "file_name", "width", "height")}
         images[image_id] = CocoImage(image_id, base / name, width, height, [], extra, base)
-    missing = 0
+    missing = box_only = 0
     for i, ann in enumerate(data.get("annotations") or []):
         if not isinstance(ann, dict):
             raise _fail(path, f"annotations[{i}] is not a mapping")
@@ -174,20 +203,27 @@ def load_coco(path: str | Path, images_dir: str | Path | None = None, allow_miss
             raise _fail(path, f"{where} refers to image {ann.get('image_id')!r}, which is not in 'images'")
         where += f" (image {image.path.name!r})"
         seg = ann.get("segmentation")
-        if not (isinstance(seg, list) and seg and all(isinstance(p, list) and len(p) >= 6 for p in seg)
-                or isinstance(seg, dict) and "counts" in seg and "size" in seg):
-            raise _fail(path, f"{where}: the mask must be RLE or polygons, got {str(seg)[:60]!r}")
-        if isinstance(seg, dict) and [int(s) for s in seg["size"]] != [image.height, image.width]:
-            raise _fail(path, f"{where}: mask size {seg['size']} is not the image's {[image.height, image.width]}")
+        bbox = ann.get("bbox")
+        if not (isinstance(bbox, list) and len(bbox) == 4
+                and all(isinstance(b, (int, float)) and not isinstance(b, bool) and math.isfinite(b) for b in bbox)):
+            bbox = None  # recomputed from the mask by whoever needs it
         keypoint = _keypoint(ann, kp_index)
-        if keypoint is None:
+        if seg is None or seg == []:            # a box-only label
+            if bbox is None or bbox[2] <= 0 or bbox[3] <= 0:
+                raise _fail(path, f"{where}: no mask and no usable box (bbox [x, y, w, h] with w, h > 0), got "
+                                  f"bbox {str(ann.get('bbox'))[:60]}")
+            seg = None
+            box_only += 1
+        elif not (isinstance(seg, list) and all(isinstance(p, list) and len(p) >= 6 for p in seg)
+                  or isinstance(seg, dict) and "counts" in seg and "size" in seg):
+            raise _fail(path, f"{where}: the mask must be RLE or polygons, got {str(seg)[:60]!r}")
+        elif isinstance(seg, dict) and [int(s) for s in seg["size"]] != [image.height, image.width]:
+            raise _fail(path, f"{where}: mask size {seg['size']} is not the image's {[image.height, image.width]}")
+        elif keypoint is None:
             if not allow_missing_keypoints:
                 raise _fail(path, f"{where}: fruit without a {KEYPOINT} keypoint (label it, or allow fruits without "
                                   "one to train the mask and box only: --allow-missing-keypoints)")
             missing += 1
-        bbox = ann.get("bbox")
-        if not (isinstance(bbox, list) and len(bbox) == 4 and all(isinstance(b, (int, float)) for b in bbox)):
-            bbox = None  # recomputed from the mask by whoever needs it
         extra = {k: v for k, v in ann.items()
                  if k not in ("id", "image_id", "category_id", "segmentation", "bbox", "keypoints", "num_keypoints",
                               "area", "iscrowd")}
@@ -196,7 +232,7 @@ def load_coco(path: str | Path, images_dir: str | Path | None = None, allow_miss
         image.annotations.append(CocoAnnotation(int(ann.get("id", i)), seg, bbox, keypoint, extra))
     if not images:
         raise _fail(path, "has no images")
-    return CocoSet(path, list(images.values()), dict(data.get("info") or {}), missing)
+    return CocoSet(path, list(images.values()), dict(data.get("info") or {}), missing, box_only)
 
 
 def _category(path: Path, data: dict[str, Any]) -> tuple[int, int | None]:
