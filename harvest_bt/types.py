@@ -65,13 +65,16 @@ class Detection:
     """One detection (M_i, u_i, c_i) of eq. (4).
 
     ``u`` is the predicted harvest point in pixels (u, v). ``source_id`` is the ground-truth fruit id
-    when the detector knows it (sim ground truth, mocks); None for a learned detector.
+    when the detector knows it (sim ground truth, mocks); None for a learned detector. ``box``: the
+    detector's own box (x0, y0, x1, y1, pixel edges) when it gives one (a learned detector's box
+    branch: what box AP is measured on); None otherwise (the mask's extent stands for it).
     """
 
     mask: np.ndarray
     u: np.ndarray
     confidence: float
     source_id: int | None = None
+    box: np.ndarray | None = None
 
 
 @dataclass

@@ -98,14 +98,14 @@ def _network_config(args: argparse.Namespace):
     return config
 
 
-def _input_size(text: str) -> tuple[int, int]:
-    """``--input-size WxH`` → (W, H): the network's input resolution; a UsageError otherwise."""
+def _input_size(text: str, option: str = "--input-size") -> tuple[int, int]:
+    """``WxH`` → (W, H): a landscape resolution (the network's input, the camera frame); a UsageError otherwise."""
     try:
         width, height = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise UsageError(f"--input-size: expected WIDTHxHEIGHT (e.g. 640x480), got {text!r}") from None
+        raise UsageError(f"{option}: expected WIDTHxHEIGHT (e.g. 640x480), got {text!r}") from None
     if not 32 <= height <= width <= 4096:
-        raise UsageError(f"--input-size: expected 32 ≤ height ≤ width ≤ 4096 (landscape, e.g. 640x480), got {text!r}")
+        raise UsageError(f"{option}: expected 32 ≤ height ≤ width ≤ 4096 (landscape, e.g. 640x480), got {text!r}")
     return width, height
 
 
@@ -130,23 +130,68 @@ def cmd_export_detector(args: argparse.Namespace) -> int:
 def cmd_eval_detector(args: argparse.Namespace) -> int:
     from harvest_bt.detection.checkpoints import DetectorCheckpointError, load_detector, resolve_detector
     from harvest_bt.detection.inference import for_inference
-    from harvest_bt.learning.detection.coco import CocoError, load_coco
+    from harvest_bt.learning.detection.coco import CocoError
+    from harvest_bt.learning.detection.labelled import CountingRules
     from harvest_bt.learning.detection.metrics import evaluate_detector
-    from harvest_bt.learning.detection.report import write_report
+    from harvest_bt.learning.detection.report import OverlayWriter, figure_picks, write_report
+    from harvest_bt.learning.detection.splits import load_split, select
 
     try:
-        model = for_inference(load_detector(args.checkpoint)[0])  # the network as the driver runs it
-        data = load_coco(args.coco, args.images, allow_missing_keypoints=True)
+        model, config, _ = load_detector(args.checkpoint)
+        model = for_inference(model)  # the network as the driver runs it
+        data = _labels(args)
+        if args.split:
+            path, name = _split_option(args.split)
+            data = select(data, load_split(path), name)
+        frame = _input_size(args.frame, "--frame") if args.frame else (config.max_size, config.min_size)
+        fit = _fit(args.fit, frame, args.tile_overlap)
+        try:
+            rules = CountingRules(min_size=args.min_size, ignore_truncated=args.ignore_truncated)
+        except ValueError as err:
+            raise UsageError(str(err)) from None
+        out = Path(args.out)
+        n = min(len(data.images), args.max_images or len(data.images))
+        overlays = OverlayWriter(out, args.c_min, limit=args.overlays) if args.overlays != 0 else None
         evaluation, predictions = evaluate_detector(model, data, c_min=args.c_min, max_images=args.max_images,
-                                                    progress=True, keep_predictions=True)
+                                                    progress=True, keep_predictions=figure_picks(n, args.figure_frames),
+                                                    fit=fit, rules=rules, on_frame=overlays)
     except (CocoError, DetectorCheckpointError) as err:
         raise UsageError(str(err)) from err
-    summary = {"checkpoint": str(resolve_detector(args.checkpoint)), "coco": str(args.coco), **evaluation.summary()}
-    paths = write_report(Path(args.out), summary, f"Detector {args.checkpoint} on {args.coco}", predictions,
-                         args.figure_frames, args.c_min)
+    summary = {"checkpoint": str(resolve_detector(args.checkpoint)), "coco": str(args.coco), "split": args.split,
+               **evaluation.summary()}
+    title = f"Detector {args.checkpoint} on {args.coco}" + (f" ({args.split})" if args.split else "")
+    paths = write_report(out, summary, title, predictions, args.figure_frames, args.c_min, evaluation.results)
     print(Path(paths[1]).read_text().split("\n\n", 1)[1].rstrip())
-    print(f"wrote {', '.join(str(p) for p in paths)}")
+    written = [str(p) for p in paths] + ([f"{overlays.dir}/ ({overlays.written} frames)"] if overlays else [])
+    print(f"wrote {', '.join(written)}")
     return 0 if summary["fruits"] else EXIT_FAULT
+
+
+def _labels(args: argparse.Namespace):
+    """The labelled frames ``--coco`` names (with ``--images``)."""
+    from harvest_bt.learning.detection.coco import load_coco
+
+    return load_coco(args.coco, args.images, allow_missing_keypoints=True)
+
+
+def _split_option(text: str) -> tuple[Path, str]:
+    """``--split FILE:NAME``; a UsageError when it is not that form."""
+    from harvest_bt.learning.detection.splits import parse_split_option
+
+    try:
+        return parse_split_option(text)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+
+
+def _fit(mode: str, frame: tuple[int, int], overlap: float):
+    """``--fit``/``--frame``/``--tile-overlap`` as a :class:`~harvest_bt.learning.detection.fitting.Fit`."""
+    from harvest_bt.learning.detection.fitting import Fit
+
+    try:
+        return Fit(mode, frame, overlap)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
 
 
 def add_detector_commands(sub) -> None:
@@ -200,13 +245,22 @@ def add_detector_commands(sub) -> None:
     p.add_argument("--dtype", choices=("float16", "float32"), default="float16")
     p.set_defaults(func=cmd_export_detector)
 
-    p = sub.add_parser("eval-detector", help="mask AP, harvest-point error (px, mm), recall by occlusion")
+    p = sub.add_parser("eval-detector", help="box and mask AP, recall and precision by size, harvest-point error, overlays")
     p.add_argument("checkpoint", help="a detector checkpoint folder, a train-detector run folder or shipped:NAME")
-    p.add_argument("--coco", required=True, help="annotated frames (COCO)")
+    p.add_argument("--coco", required=True, help="labelled frames (COCO: masks, or boxes only)")
     p.add_argument("--images", help="folder of the images (default: the file's folder)")
-    p.add_argument("--out", required=True, help="folder for detector_eval.json/.md and predictions.png")
+    p.add_argument("--split", metavar="FILE:NAME", help="only the frames of split NAME in a split file (e.g. val)")
+    p.add_argument("--out", required=True, help="folder for detector_eval.json/.md, predictions.json/.png, overlays/")
+    p.add_argument("--fit", choices=("letterbox", "tiles", "none"), default="letterbox",
+                   help="how a photo is put into the camera frame (default letterbox)")
+    p.add_argument("--frame", metavar="WxH", help="the camera frame (default: the network's input size)")
+    p.add_argument("--tile-overlap", type=float, default=0.2, help="least overlap of --fit tiles, share of a side")
+    p.add_argument("--min-size", type=float, default=0.0, metavar="PX",
+                   help="fruits whose box's shorter side is under PX in the camera frame are ignored")
+    p.add_argument("--ignore-truncated", action="store_true", help="ignore fruits labelled truncated")
     p.add_argument("--c-min", type=float, default=PERCEPTION.c_min, help="confidence floor for recall and precision (the tree's c_min)")
     p.add_argument("--max-images", type=int, default=None)
     p.add_argument("--figure-frames", type=int, default=8, help="frames in predictions.png")
+    p.add_argument("--overlays", type=int, default=None, metavar="N", help="overlay images to write (default: every frame; 0: none)")
     p.set_defaults(func=cmd_eval_detector)
 

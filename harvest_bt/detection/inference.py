@@ -6,7 +6,7 @@ keypoint (continuous coordinates: pixel i spans [i, i+1)) and a score. A model w
 again from the keypoint head's heatmaps by :func:`expected_keypoints`. :func:`to_detections` turns
 that into :class:`~harvest_bt.types.Detection`\\ s: the mask thresholded at ``mask_threshold``, the
 keypoint moved to the pixel-index convention of the method (pixel i centred at u = i), the score as
-the confidence c_i. Masks smaller than ``min_pixels`` are dropped (no depth median can come of them).
+the confidence c_i, the box as it came (pixel edges). Masks smaller than ``min_pixels`` are dropped (no depth median can come of them).
 """
 
 from __future__ import annotations
@@ -83,11 +83,12 @@ def to_detections(output: dict[str, Any], mask_threshold: float = 0.5, min_pixel
     masks = (output["masks"][:, 0] >= mask_threshold).cpu().numpy()
     keypoints = output["keypoints"][:, 0, :2].cpu().numpy().astype(float) - PIXEL_CENTRE
     scores = output["scores"].cpu().numpy().astype(float)
+    boxes = output["boxes"].cpu().numpy().astype(float)
     detections = []
-    for mask, u, score in zip(masks, keypoints, scores):
+    for mask, u, score, box in zip(masks, keypoints, scores, boxes):
         if np.count_nonzero(mask) < min_pixels or not np.all(np.isfinite(u)):
             continue
-        detections.append(Detection(mask=mask, u=u, confidence=float(score)))
+        detections.append(Detection(mask=mask, u=u, confidence=float(score), box=box))
     return detections
 
 
