@@ -19,6 +19,7 @@ from harvest_bt.interrupts import exit_status, signal_name, signal_number, sigte
 
 from .common import EXIT_FAULT, EXIT_USAGE, UsageError, add_device_options
 from .detector import add_detector_commands
+from .labels import add_label_commands
 from .policy import add_policy_commands
 
 
@@ -537,6 +538,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_device_options(p)
     p.set_defaults(func=cmd_eval)
     add_detector_commands(sub)
+    add_label_commands(sub)
     return parser
 
 

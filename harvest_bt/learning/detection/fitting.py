@@ -9,8 +9,9 @@ that labels are compared where they were drawn:
 - ``letterbox`` (the default): the whole photograph scaled to fit the frame, aspect kept, centred
   on a neutral grey (114, as YOLO pads) — one view, fruit made smaller or larger by the scale;
 - ``tiles``: the photograph at its own scale cut into frame-sized tiles that overlap by at least
-  ``overlap`` of a side (a photo smaller than the frame is one tile, padded); the tiles'
-  detections are merged by box non-maximum suppression (IoU ``merge_iou``) — fruit keep their
+  ``overlap`` of a side (a photo smaller than the frame is one tile, padded); the pieces of fruit
+  cut by a tile's inner edge are dropped where another tile sees the fruit, and the rest merged by
+  box non-maximum suppression (IoU ``merge_iou``; :func:`merge_tiles`) — fruit keep their
   size in pixels, as a camera of that resolution would have seen them;
 - ``none``: the photograph as it is (the network's own transform resizes it, aspect kept).
 
@@ -21,7 +22,9 @@ masks are resized back with nearest-neighbour sampling.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -135,18 +138,51 @@ def _starts(length: int, size: int, overlap: float) -> list[int]:
     return [int(round(v)) for v in np.linspace(0, length - size, n)]
 
 
-def detect(model, rgb: np.ndarray, fit: Fit, predict=None) -> list[Detection]:
+def detect(model: Any, rgb: np.ndarray, fit: Fit, predict: Callable[[Any, np.ndarray], list[Detection]] | None = None,
+           ) -> list[Detection]:
     """The detections of ``model`` on photograph ``rgb`` in the photo's own pixels, highest score
     first: each view run through ``predict`` (default :func:`~harvest_bt.detection.inference.predict`),
-    mapped back, and with several tiles merged by box NMS."""
+    mapped back, and with several tiles merged (:func:`merge_tiles`)."""
     if predict is None:
         from harvest_bt.detection.inference import predict
-    found: list[Detection] = []
+    found: list[tuple[Detection, View]] = []
     for view in views(rgb, fit):
-        found.extend(view.detection_to_photo(d) for d in predict(model, view.rgb))
+        found.extend((view.detection_to_photo(d), view) for d in predict(model, view.rgb))
     if fit.mode == "tiles" and len(found) > 1:
-        found = merge(found, fit.merge_iou)
-    return sorted(found, key=lambda d: -d.confidence)
+        detections = merge_tiles(found, fit)
+    else:
+        detections = [d for d, _ in found]
+    return sorted(detections, key=lambda d: -d.confidence)
+
+
+def merge_tiles(found: list[tuple[Detection, View]], fit: Fit) -> list[Detection]:
+    """One detection per fruit from overlapping tiles. A fruit cut by a tile's inner edge (one that
+    is not the photo's border) comes back as a piece, whose box overlaps the whole fruit's by far less
+    than IoU 0.5, so NMS alone keeps both: a detection touching an inner edge is dropped when another
+    tile's detection covers half of it or more (the tiles overlap by ``fit.overlap``, so a fruit
+    smaller than the overlap is whole in some tile); the rest go through box NMS at ``fit.merge_iou``."""
+    boxes = np.stack([detection_box(d) for d, _ in found])
+    areas = np.maximum((boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1]), 1e-9)
+    keep = []
+    for i, (det, view) in enumerate(found):
+        if _touches_inner_edge(boxes[i], view, fit.frame):
+            x0 = np.maximum(boxes[i, 0], boxes[:, 0])
+            y0 = np.maximum(boxes[i, 1], boxes[:, 1])
+            x1 = np.minimum(boxes[i, 2], boxes[:, 2])
+            y1 = np.minimum(boxes[i, 3], boxes[:, 3])
+            covered = np.clip(x1 - x0, 0, None) * np.clip(y1 - y0, 0, None) / areas[i]
+            if any(covered[j] >= 0.5 and found[j][1] is not view for j in range(len(found))):
+                continue
+        keep.append(det)
+    return merge(keep, fit.merge_iou) if len(keep) > 1 else keep
+
+
+def _touches_inner_edge(box: np.ndarray, view: View, frame: tuple[int, int], margin: float = 1.0) -> bool:
+    """Whether ``box`` (photo px) reaches an edge of ``view``'s tile that lies inside the photo."""
+    x0, y0 = -view.offset[0], -view.offset[1]
+    x1, y1 = x0 + frame[0], y0 + frame[1]
+    return bool((x0 > 0 and box[0] <= x0 + margin) or (y0 > 0 and box[1] <= y0 + margin)
+                or (x1 < view.width and box[2] >= x1 - margin) or (y1 < view.height and box[3] >= y1 - margin))
 
 
 def detection_box(det: Detection) -> np.ndarray:

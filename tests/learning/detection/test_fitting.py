@@ -85,3 +85,32 @@ def test_a_fruit_seen_by_two_tiles_is_one_detection_in_the_photos_pixels():
 def test_bad_fits_are_refused_in_words(kwargs, needle):
     with pytest.raises(ValueError, match=needle):
         Fit(**kwargs)
+
+
+def _white_box_predict(_model, rgb):
+    """A stand-in network: the box of the white pixels of a tile, score 0.9 (0.8 when cut by the border)."""
+    rows, cols = np.flatnonzero((rgb[:, :, 0] == 255).any(1)), np.flatnonzero((rgb[:, :, 0] == 255).any(0))
+    if not len(cols):
+        return []
+    mask = np.zeros(rgb.shape[:2], bool)
+    mask[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1] = True
+    box = np.array([cols[0], rows[0], cols[-1] + 1, rows[-1] + 1], float)
+    cut = box[2] >= rgb.shape[1] or box[0] <= 0
+    return [Detection(mask=mask, u=box[:2] + 10.0, confidence=0.8 if cut else 0.9, box=box)]
+
+
+def test_a_fruit_cut_by_one_tiles_edge_is_kept_whole_from_the_other():
+    """Tiles of a 1000×480 photo start at x = 0 and 360; a fruit at x ∈ [620, 680) is cut by the
+    first tile's right edge (a 20-px piece, IoU 0.33 with the whole: NMS would keep both) and whole
+    in the second."""
+    photo = np.zeros((480, 1000, 3), np.uint8)
+    photo[100:160, 620:680] = 255
+    (det,) = detect(None, photo, Fit("tiles", (640, 480), overlap=0.2), predict=_white_box_predict)
+    assert det.box == pytest.approx([620, 100, 680, 160]) and det.confidence == 0.9
+
+
+def test_a_fruit_at_the_photos_own_border_is_kept():
+    photo = np.zeros((480, 1000, 3), np.uint8)
+    photo[100:160, 960:1000] = 255  # cut by the photo, not by a tile
+    (det,) = detect(None, photo, Fit("tiles", (640, 480), overlap=0.2), predict=_white_box_predict)
+    assert det.box == pytest.approx([960, 100, 1000, 160])
