@@ -1,5 +1,6 @@
 """The labelling commands: ``prelabel``, a detector's labels over a folder of photographs for CVAT
-and Label Studio to correct (docs/design.md §12)."""
+and Label Studio to correct, and ``split-labels``, a labelled set split by parent photo
+(docs/design.md §12)."""
 
 from __future__ import annotations
 
@@ -43,11 +44,48 @@ def cmd_prelabel(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_split_labels(args: argparse.Namespace) -> int:
+    """Draw a split by group (parent photo) of a labelled set and write the split file."""
+    from harvest_bt.learning.detection.coco import CocoError, load_coco
+    from harvest_bt.learning.detection.splits import make_split, write_split
+
+    shares = _shares(args.shares)
+    try:
+        data = load_coco(args.coco, args.images, allow_missing_keypoints=True)
+        content = make_split(data, args.pattern, shares, seed=args.seed)
+    except CocoError as err:
+        raise UsageError(str(err)) from err
+    write_split(args.out, content)
+    for name in shares:
+        print(f"{name}: {content['groups'][name]} groups, {content['frames'][name]} frames, "
+              f"{content['fruits'][name]} fruits")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _shares(text: str) -> dict[str, float]:
+    """``--shares test=0.2,val=0.2,train=0.6`` → {name: share}, in the order given (the last split
+    takes what is left)."""
+    shares: dict[str, float] = {}
+    for part in text.split(","):
+        name, sep, value = part.partition("=")
+        try:
+            share = float(value)
+        except ValueError:
+            share = -1.0
+        if not sep or not name.strip() or not share > 0 or name.strip() in shares:
+            raise UsageError(f"--shares: expected NAME=SHARE,... with distinct names and shares > 0 "
+                             f"(e.g. test=0.2,val=0.2,train=0.6), got {text!r}")
+        shares[name.strip()] = share
+    return shares
+
+
 def add_label_commands(subparsers) -> None:
-    """Register ``prelabel`` on the CLI's subparsers."""
+    """Register ``prelabel`` and ``split-labels`` on the CLI's subparsers."""
     from harvest_bt.detection.checkpoints import DEFAULT_DETECTOR
     from harvest_bt.learning.detection.fitting import FIT_MODES
     from harvest_bt.learning.detection.prelabel import LS_LOCAL_FILES, MASK_FORMATS
+    from harvest_bt.method.params import PERCEPTION
 
     p = subparsers.add_parser("prelabel", help="a detector's labels over a folder of photographs, for CVAT and "
                                                "Label Studio to correct (coco.json, label_studio.json)")
@@ -58,7 +96,7 @@ def add_label_commands(subparsers) -> None:
     p.add_argument("--detector", default=DEFAULT_DETECTOR, metavar="CHECKPOINT",
                    help="shipped:NAME, a detector checkpoint or a train-detector run folder "
                         f"(default {DEFAULT_DETECTOR})")
-    p.add_argument("--c-min", type=float, default=0.5,
+    p.add_argument("--c-min", type=float, default=PERCEPTION.c_min,
                    help="confidence floor of the labels written (all detections are kept in detections.jsonl: "
                         "a rerun with another floor runs no detector)")
     p.add_argument("--masks", choices=MASK_FORMATS, default="polygon",
@@ -73,3 +111,14 @@ def add_label_commands(subparsers) -> None:
                         f"{LS_LOCAL_FILES}: IMAGES is LABEL_STUDIO_LOCAL_FILES_DOCUMENT_ROOT; e.g. "
                         f"{LS_LOCAL_FILES}photos/ for a root above it, or http://HOST/photos/)")
     p.set_defaults(func=cmd_prelabel)
+
+    p = subparsers.add_parser("split-labels", help="split a labelled set by parent photo (no fruit in two splits)")
+    p.add_argument("coco", metavar="COCO", help="the labelled set (COCO)")
+    p.add_argument("--images", help="folder of the images (default: the file's folder)")
+    p.add_argument("--pattern", required=True, metavar="REGEX",
+                   help=r"reads a frame's group (its parent photo) off its file name: group 1 of the match, "
+                        r"e.g. '^(DSC_\d+)_'")
+    p.add_argument("--shares", default="test=0.2,val=0.2,train=0.6", help="each split's share of the frames")
+    p.add_argument("--seed", type=int, default=0, help="shuffles the groups")
+    p.add_argument("--out", required=True, help="the split file (JSON) for --split FILE:NAME")
+    p.set_defaults(func=cmd_split_labels)

@@ -90,3 +90,17 @@ def test_bad_splits_and_frames_outside_them_are_refused(tmp_path):
     with pytest.raises(ValueError, match="FILE:NAME"):
         parse_split_option("val")
     assert parse_split_option("C:/x/s.json:val") == (Path("C:/x/s.json"), "val")
+
+
+def test_split_labels_draws_the_file_the_option_reads(tmp_path, capsys):
+    from harvest_bt.cli import main
+
+    data = _crops(tmp_path)
+    out = tmp_path / "split.json"
+    assert main(["split-labels", str(data.path), "--pattern", r"^(DSC_\d+)_", "--shares", "val=0.5,train=0.5",
+                 "--out", str(out)]) == 0
+    assert "val: 6 groups, 18 frames" in capsys.readouterr().out
+    assert len(select(data, load_split(out), "train").images) == 18
+    assert main(["split-labels", str(data.path), "--pattern", r"^(DSC_\d+)_", "--shares", "val=0,train=1",
+                 "--out", str(out)]) == 2
+    assert "--shares" in capsys.readouterr().err
