@@ -168,7 +168,11 @@ def load_coco(path: str | Path, images_dir: str | Path | None = None, allow_miss
     missing image file — is a one-line CocoError too.
     """
     path = Path(path)
-    base = Path(images_dir) if images_dir is not None else path.parent
+    return coco_from_dict(path, read_coco_json(path), images_dir, allow_missing_keypoints)
+
+
+def read_coco_json(path: Path) -> dict[str, Any]:
+    """The parsed content of a COCO file: a mapping with an ``images`` list, else a one-line CocoError."""
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -179,6 +183,15 @@ def load_coco(path: str | Path, images_dir: str | Path | None = None, allow_miss
         raise _fail(path, f"not a JSON file ({e})") from None
     if not isinstance(data, dict) or not isinstance(data.get("images"), list):
         raise _fail(path, "not a COCO file (no 'images' list)")
+    return data
+
+
+def coco_from_dict(path: Path, data: dict[str, Any], images_dir: str | Path | None = None,
+                   allow_missing_keypoints: bool = False) -> CocoSet:
+    """:func:`load_coco` on content already read (:func:`read_coco_json`) — and perhaps adjusted, as
+    the label readers adjust an annotation tool's export (``learning/detection/labels``); ``path``
+    is the file the messages name and ``images_dir`` defaults to its folder."""
+    base = Path(images_dir) if images_dir is not None else path.parent
     category, kp_index = _category(path, data)
     images: dict[int, CocoImage] = {}
     for i, im in enumerate(data["images"]):
