@@ -18,6 +18,7 @@ import yaml
 from harvest_bt.interrupts import exit_status, signal_name, signal_number, sigterm_as_interrupt
 
 from .common import EXIT_FAULT, EXIT_USAGE, UsageError, add_device_options
+from .convert import add_convert_command
 from .detector import add_detector_commands
 from .labels import add_label_commands
 from .policy import add_policy_commands
@@ -539,6 +540,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_eval)
     add_detector_commands(sub)
     add_label_commands(sub)
+    add_convert_command(sub)
     return parser
 
 

@@ -19,7 +19,7 @@ def cmd_convert_labels(args: argparse.Namespace) -> int:
     out = Path(args.out)
     classes = [c.strip() for c in args.classes.split(",") if c.strip()] if args.classes is not None else None
     try:
-        data = load_labels(args.source, args.images, format=args.format, split=args.split, classes=classes)
+        data = load_labels(args.source, args.images, format=args.format, split=args.subset, classes=classes)
     except CocoError as err:
         raise UsageError(str(err)) from err
     except OSError as err:  # a folder that cannot be listed
@@ -53,7 +53,7 @@ def add_convert_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--format", default="auto", metavar="auto|coco|yolo|voc",
                    help="the source's format (default: auto, told from the path)")
     p.add_argument("--images", help="the folder the labels' image names are relative to (default: the format's own)")
-    p.add_argument("--split", metavar="NAME",
+    p.add_argument("--subset", metavar="NAME",
                    help="which split of the source: train/val/test of a data.yaml, a CVAT subset, a Roboflow "
                         "folder, a VOC ImageSets/Main list (needed when it has several)")
     p.add_argument("--classes", metavar="A,B", help="the class names that count as fruit (default: all)")

@@ -60,9 +60,8 @@ from harvest_bt.outputs import OutputError, write_atomic, write_failure
 from harvest_bt.types import Detection
 
 from .coco import coco_annotation, encode_mask, write_coco
+from .labels.images import IMAGE_SUFFIXES
 
-#: the image files looked for (compared in lower case)
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 #: how a mask is written into coco.json
 MASK_FORMATS = ("polygon", "rle")
 COCO_FILE, LS_FILE, LS_CONFIG_FILE, STORE_FILE = ("coco.json", "label_studio.json", "label_studio_config.xml",

@@ -53,7 +53,7 @@ def coco_file(source: Path, split: str | None) -> Path:
     own = sorted(source.glob("*.json"))
     if splits and not own:
         if split is None:
-            raise fail(source, f"has the splits {', '.join(splits)}: choose one (split / --split)")
+            raise fail(source, f"has the splits {', '.join(splits)}: choose one (--subset)")
         if split not in splits:
             raise fail(source, f"no split {split!r} (it has {', '.join(splits)})")
         return splits[split]

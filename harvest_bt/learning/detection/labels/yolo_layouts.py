@@ -89,7 +89,7 @@ def label_path(image: Path) -> Path:
 def _pick_split(path: Path, splits: list[str], split: str | None) -> str:
     if split is None:
         if len(splits) != 1:
-            raise fail(path, f"has the splits {', '.join(splits)}: choose one (split / --split)" if splits
+            raise fail(path, f"has the splits {', '.join(splits)}: choose one (--subset)" if splits
                        else "names no split")
         return splits[0]
     if split not in splits:
