@@ -3,7 +3,9 @@
 One model gives, per instance, a box, a mask, the harvest-point keypoint and a score — the paper's
 architecture (Mask R-CNN with an added keypoint branch). torchvision's ``MaskRCNN`` is built with
 its mask head, and its ``RoIHeads`` is given the keypoint pooler, head and predictor that
-``KeypointRCNN`` uses, so the two heads share the backbone, the RPN and the box branch.
+``KeypointRCNN`` uses, so the two heads share the backbone, the RPN and the box branch. The RoI
+heads are :class:`~.partial_labels.PartialLabelRoIHeads`: torchvision's, with a mask loss that
+leaves out the fruits labelled with a box only (same modules, same state-dict keys).
 
 Backbones (:data:`BACKBONES`): the paper's ResNet-50-FPN and two CPU-sized ones. Every backbone is
 built without weights (nothing is downloaded); its BatchNorm layers are trainable, since frozen
@@ -120,13 +122,16 @@ def _backbone(config: DetectorConfig):
 
 
 def build_model(config: DetectorConfig):
-    """torchvision ``MaskRCNN`` (2 classes: background, fruit) with a one-keypoint branch, untrained."""
+    """torchvision ``MaskRCNN`` (2 classes: background, fruit) with a one-keypoint branch and
+    partial-label RoI heads (box-only fruits train no mask), untrained."""
     from torchvision.models.detection import MaskRCNN
     from torchvision.models.detection.faster_rcnn import FastRCNNPredictor, TwoMLPHead
     from torchvision.models.detection.anchor_utils import AnchorGenerator
     from torchvision.models.detection.keypoint_rcnn import KeypointRCNNHeads, KeypointRCNNPredictor
     from torchvision.models.detection.mask_rcnn import MaskRCNNHeads, MaskRCNNPredictor
     from torchvision.ops import MultiScaleRoIAlign
+
+    from .partial_labels import PartialLabelRoIHeads
 
     backbone = _backbone(config)
     n_levels = _feature_levels(backbone)
@@ -149,7 +154,7 @@ def build_model(config: DetectorConfig):
         rpn_pre_nms_top_n_train=1000, rpn_post_nms_top_n_train=2 * config.proposals,
         box_batch_size_per_image=config.rois_per_image,
         box_detections_per_img=config.detections_per_image, box_score_thresh=config.score_threshold)
-    heads = model.roi_heads
+    heads = model.roi_heads = PartialLabelRoIHeads.like(model.roi_heads)  # box-only labels train no mask
     heads.keypoint_roi_pool = MultiScaleRoIAlign(names, output_size=14, sampling_ratio=2)
     heads.keypoint_head = KeypointRCNNHeads(c, [config.keypoint_channels] * config.keypoint_layers)
     heads.keypoint_predictor = KeypointRCNNPredictor(config.keypoint_channels, 1)

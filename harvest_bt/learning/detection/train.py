@@ -3,15 +3,17 @@ from the project's weights, or from weights a user has on disk (docs/design.md �
 
 A run's folder ``OUT``:
 
-- ``run.json``: what it trains on and with (dataset files and sizes, the network's config, the options);
+- ``run.json``: what it trains on and with (dataset files and sizes, the real frames if any, the
+  network's config, the options);
 - ``state.pt``: the whole training state at the last save (weights, optimiser, step, RNG, best score,
   the fp16 gradient scaler),
   written atomically every ``save_every`` steps and when the run is stopped (Ctrl-C, SIGTERM);
   ``--resume`` continues from it and repeats exactly what an unbroken run would have done (the batch
-  order and the flips are functions of (seed, step), the RNG state is restored);
+  order, the flips and the real frames' jitter are functions of (seed, step, slot), the RNG state
+  is restored), and only when the data, the real frames (file, split, the frames selected), the
+  network and every option but ``steps`` are the run's;
 - ``model/``: the latest weights as a detector checkpoint; ``best/``: the best on the validation
-  set so far (score: mask AP − 0.02 × median harvest-point error in px, so 5 px of keypoint error
-  costs 0.1 of AP); with no validation set ``best/`` is the last;
+  set so far (:func:`val_score`); with no validation set ``best/`` is the last;
 - ``log.jsonl``: the losses every ``log_every`` steps and the validation figures every ``eval_every``.
 
 Data-parallel (``train-detector --gpus N``, or under ``accelerate launch``/``torchrun``): every process
@@ -20,6 +22,15 @@ all-reduces the gradients, each process takes its ``batch_size`` share of a step
 ``batch_size × processes`` images (:class:`~.data.BatchOrder`), and the main process alone validates,
 logs and saves. A run resumes only on as many processes as it was trained on.
 
+**Real frames** (``--real``): labelled photographs, boxes only or masks, mixed into every batch at
+the share ``real_ratio`` (:class:`~.data.BatchOrder`), each fitted into the network's frame (its
+input size, ``max_size`` × ``min_size``) by the letterbox ``eval-detector`` uses, flipped and
+scale-jittered (:class:`~.data.RealFrames`); box-only fruits train the RPN, box and class heads and
+no mask (:mod:`harvest_bt.detection.partial_labels`). A split file (``real_split``,
+:mod:`.splits`) keeps only the frames of one split, so that the crops of a validation or test
+photograph are never trained on. Validation frames are fitted by the same letterbox, so the
+figures logged are those ``eval-detector`` gives with its default fit.
+
 Schedule: AdamW, a linear warm-up of ``warmup`` steps, then a cosine decay to ``final_lr_fraction``
 of the rate; gradients clipped to norm ``clip_norm``. The warm-up matters: the backbone's BatchNorm
 starts from random statistics (docs/design.md §10).
@@ -27,6 +38,7 @@ starts from random statistics (docs/design.md §10).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -44,7 +56,10 @@ from harvest_bt.learning.training.distributed import DataParallel, world_size
 from harvest_bt.learning.training.precision import Precision
 
 from .coco import CocoSet, load_coco
-from .data import BatchOrder, batches
+from .data import BatchOrder, RealFrames, batches
+from .fitting import Fit
+from .labels import load_labels
+from .splits import load_split, select
 
 RUN_FILE = "run.json"
 STATE_FILE = "state.pt"
@@ -68,6 +83,8 @@ class TrainOptions:
     eval_images: int = 100
     seed: int = 0
     flip: bool = True
+    real_ratio: float = 0.0
+    real_scale_jitter: float = 0.2
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -77,6 +94,12 @@ class TrainOptions:
                 raise ValueError(f"train-detector: {f.name} must be a whole number ≥ 1, got {value!r}")
             if f.type in ("float", float) and not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"train-detector: {f.name} must be a finite number ≥ 0, got {value!r}")
+        if self.real_ratio > 1:
+            raise ValueError(f"train-detector: real_ratio is the share of real frames per batch (0 to 1), "
+                             f"got {self.real_ratio!r}")
+        if self.real_scale_jitter > 0.5:
+            raise ValueError(f"train-detector: real_scale_jitter must be at most 0.5 (zoom 0.5 to 1.5), "
+                             f"got {self.real_scale_jitter!r}")
 
     def lr_at(self, step: int) -> float:
         """The learning rate of step ``step`` (0-based)."""
@@ -89,8 +112,14 @@ class TrainOptions:
 
 
 def val_score(summary: dict[str, Any]) -> float | None:
-    """The validation score that picks ``best/`` (module doc)."""
+    """The validation score that picks ``best/``: mask AP − 0.02 × the median harvest-point error
+    in px (10 px when none is measured), so 5 px of keypoint error costs 0.1 of AP. A validation set
+    labelled (in part) with boxes only has no mask AP: box AP50 stands in for it (hand-drawn boxes
+    are not tight enough for the stricter IoUs of AP .50:.95 to rank checkpoints by). None: no AP
+    at all."""
     ap, px = summary.get("mask_ap"), summary.get("hp_error_px_median")
+    if ap is None:
+        ap = summary.get("box_ap50")
     if ap is None:
         return None
     return float(ap) - 0.02 * (float(px) if px is not None else 10.0)
@@ -102,12 +131,16 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
                    init_from: str | Path | None = None, allow_missing_keypoints: bool = False,
                    progress: bool = True, threads: int | None = None,
                    on_step: Callable[[int], None] | None = None, device: str | None = "auto",
-                   amp: str | None = None) -> dict[str, Any]:
+                   amp: str | None = None, real: str | Path | None = None, real_images: str | Path | None = None,
+                   real_split: tuple[Path, str] | None = None) -> dict[str, Any]:
     """Train (or continue) a run into ``out_dir``; returns its summary (steps, wall time, the last
     validation figures, whether it was interrupted, the device). ``on_step(step)`` is called after
     each step (a KeyboardInterrupt raised there stops the run as Ctrl-C does). ``device`` and ``amp``
     as for the policy (:mod:`harvest_bt.devices`, :mod:`harvest_bt.learning.training.precision`); a
     resume may change them. ``config`` None: the backbone's default recipe, or on a resume the run's own.
+    ``real``/``real_images``: labelled real photographs (what :func:`~.labels.load_labels` reads:
+    COCO, YOLO, Pascal VOC) and their folder, mixed in at ``options.real_ratio`` (module doc);
+    ``real_split`` (file, split name): only their frames of that split.
     One-line ValueError/CocoError/DetectorCheckpointError for what cannot start."""
     import torch
 
@@ -127,9 +160,10 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
         if shared:
             raise ValueError(f"{val}: shares {len(shared)} canopy layout seed(s) with {coco} (e.g. {min(shared)}); "
                              "train and validation frames must come from different canopies (render them with other --seed)")
+    real_set = _real_frames(real, real_images, real_split, opts, val_set)
     if config is None and resume:
         config = _saved_config(out)
-    run = _run_record(train_set, val_set, config, opts, init_from)
+    run = _run_record(train_set, val_set, config, opts, init_from, real_set, real_split)
     processes = 1 if parallel is None else parallel.processes
     state = _start(out, run, resume, processes, writer)
     run = state["run"]  # on a resume the run's own record (what it was started from), with this call's steps
@@ -150,7 +184,9 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
         torch.set_rng_state(state["rng"])
     step, best = int(state.get("step", 0)), state.get("best")
     order = BatchOrder(len(train_set.images), opts.batch_size, opts.seed, opts.flip, processes,
-                       0 if parallel is None else parallel.rank)
+                       0 if parallel is None else parallel.rank, 0 if real_set is None else len(real_set.images),
+                       opts.real_ratio)
+    frames = None if real_set is None else RealFrames(real_set.images, _frame(cfg), opts.real_scale_jitter)
     with (out / LOG_FILE if writer else Path(os.devnull)).open("a", encoding="utf-8") as log:
         if init_note:
             log.write(json.dumps({"event": "init", **init_note}) + "\n")
@@ -158,19 +194,62 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
                               "processes": processes}) + "\n")
         precision = Precision(amp, device)
         precision.load_state_dict(state.get("scaler"))
-        result = _loop(model, optimizer, order, train_set, val_set, opts, cfg, out, log, step, best,
+        result = _loop(model, optimizer, order, train_set, frames, val_set, opts, cfg, out, log, step, best,
                        progress and writer, run, on_step, precision, parallel)
     return {**result, "device": describe_device(device), "amp": amp, "processes": processes}
 
 
+def _real_frames(real: str | Path | None, real_images: str | Path | None, real_split: tuple[Path, str] | None,
+                 opts: TrainOptions, val_set: CocoSet | None) -> CocoSet | None:
+    """The real photographs to mix in (only ``real_split``'s when given), checked against the
+    options and the validation set; None without ``real``."""
+    if real is None:
+        if opts.real_ratio > 0 or real_split is not None or real_images is not None:
+            raise ValueError("train-detector: --real-ratio, --real-split and --real-images need --real (the real frames' labels)")
+        return None
+    if opts.real_ratio <= 0:
+        raise ValueError(f"train-detector: --real {real} needs --real-ratio, the share of each batch drawn from it (0 to 1)")
+    data = load_labels(real, real_images, allow_missing_keypoints=True)  # boxes, masks, harvest points if any
+    if real_split is not None:
+        data = select(data, load_split(real_split[0]), real_split[1])
+    if not data.images:
+        raise ValueError(f"train-detector: no real frames to train on in {real}"
+                         + (f" (split {real_split[1]!r} of {real_split[0]} has none)" if real_split else ""))
+    if val_set is not None:
+        shared = {im.path.resolve() for im in data.images} & {im.path.resolve() for im in val_set.images}
+        if shared:
+            raise ValueError(f"{val_set.path}: shares {len(shared)} frame(s) with the real frames of {real} "
+                             f"(e.g. {min(shared).name}); validate on frames not trained on (--real-split)")
+    return data
+
+
+def _frame(config: DetectorConfig) -> tuple[int, int]:
+    """The network's frame (width, height): what real photographs are fitted into, as ``eval-detector``
+    fits them by default."""
+    return config.max_size, config.min_size
+
+
 def _run_record(train_set: CocoSet, val_set: CocoSet | None, config: DetectorConfig | None, opts: TrainOptions,
-                init_from) -> dict[str, Any]:
+                init_from, real_set: CocoSet | None = None, real_split: tuple[Path, str] | None = None) -> dict[str, Any]:
+    """What the run trains on and with; ``train``, ``real`` and ``config`` must match on a resume."""
     return {"train": {"coco": str(train_set.path), "images": len(train_set.images), "fruits": train_set.n_annotations,
                       "without_keypoint": train_set.missing_keypoints, "canopies": len(train_set.layout_seeds())},
+            "real": None if real_set is None else {
+                "coco": str(real_set.path), "split": None if real_split is None else f"{real_split[0]}:{real_split[1]}",
+                "images": len(real_set.images), "fruits": real_set.n_annotations,
+                "box_only": sum(not a.has_mask for im in real_set.images for a in im.annotations),
+                "frames_sha256": _frames_digest(real_set)},
             "val": None if val_set is None else {"coco": str(val_set.path), "images": len(val_set.images),
                                                  "fruits": val_set.n_annotations},
             "config": (config or DetectorConfig()).to_dict(), "options": asdict(opts),
             "init_from": None if init_from is None else str(init_from)}
+
+
+def _frames_digest(data: CocoSet) -> str:
+    """A digest of which frames a set holds, in order (names as the file gives them), so a resume
+    notices a split file that now selects other frames of the same count."""
+    names = "\n".join(str(im.path.relative_to(im.root)) if im.root else im.path.name for im in data.images)
+    return hashlib.sha256(names.encode("utf-8")).hexdigest()[:16]
 
 
 def _saved_config(out: Path) -> DetectorConfig | None:
@@ -198,11 +277,13 @@ def _start(out: Path, run: dict[str, Any], resume: bool, processes: int = 1, wri
         except Exception as e:  # a torn or foreign file: say which
             raise ValueError(f"{state_path}: cannot be read ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
         before = state["run"]
-        for key in ("config", "train"):
-            if before[key] != run[key]:
-                raise ValueError(f"--resume: {out} was trained with another {key} ({_diff(before[key], run[key])}); "
-                                 "give another --out for a new run")
-        changed = {k for k in run["options"] if k != "steps" and before["options"].get(k) != run["options"][k]}
+        for key in ("config", "train", "real"):
+            if before.get(key) != run[key]:  # a run from before real frames has no "real": it had none
+                raise ValueError(f"--resume: {out} was trained with another {key} "
+                                 f"({_diff(before.get(key) or {}, run[key] or {})}); give another --out for a new run")
+        defaults = asdict(TrainOptions())  # an option the run predates had its default
+        changed = {k for k in run["options"]
+                   if k != "steps" and before["options"].get(k, defaults[k]) != run["options"][k]}
         if changed:
             raise ValueError(f"--resume: options {sorted(changed)} differ from the run's; only --steps may change")
         if int(state.get("processes", 1)) != processes:
@@ -259,7 +340,8 @@ def init_weights(model, source: str | Path) -> dict[str, Any]:
     return {"init_from": text, "tensors_loaded": len(fitting), "tensors_total": len(own)}
 
 
-def _loop(model, optimizer, order: BatchOrder, train_set: CocoSet, val_set: CocoSet | None, opts: TrainOptions,
+def _loop(model, optimizer, order: BatchOrder, train_set: CocoSet, real: RealFrames | None,
+          val_set: CocoSet | None, opts: TrainOptions,
           cfg: DetectorConfig, out: Path, log, step: int, best: float | None, progress: bool,
           run: dict[str, Any], on_step: Callable[[int], None] | None, precision: Precision,
           parallel: DataParallel | None = None) -> dict[str, Any]:
@@ -274,7 +356,7 @@ def _loop(model, optimizer, order: BatchOrder, train_set: CocoSet, val_set: Coco
     bar = tqdm(total=opts.steps, initial=step, desc="train-detector", unit="step", disable=not progress,
                dynamic_ncols=True)
     start, interrupted, last_val = time.perf_counter(), False, None
-    data = batches(train_set, order, step)
+    data = batches(train_set.images, order, step, real)
     sums: dict[str, float] = {}
     counted = 0
     try:
@@ -334,12 +416,12 @@ def _validate(model, val_set: CocoSet, opts: TrainOptions, cfg: DetectorConfig, 
     from .metrics import evaluate_detector
 
     model.eval()
-    evaluation, _ = evaluate_detector(model, val_set, max_images=opts.eval_images)
+    evaluation, _ = evaluate_detector(model, val_set, max_images=opts.eval_images, fit=Fit("letterbox", _frame(cfg)))
     model.train()
     summary = evaluation.summary()
     score = val_score(summary)
-    figures = {k: summary[k] for k in ("mask_ap", "mask_ap50", "hp_error_px_median", "hp_error_mm_median",
-                                       "recall_at_c_min", "precision_at_c_min")}
+    figures = {k: summary[k] for k in ("mask_ap", "mask_ap50", "box_ap", "box_ap50", "hp_error_px_median",
+                                       "hp_error_mm_median", "recall_at_c_min", "precision_at_c_min")}
     log.write(json.dumps({"step": step, "val": figures, "score": score}) + "\n")
     log.flush()
     if score is not None and (best is None or score > best):
@@ -350,7 +432,7 @@ def _validate(model, val_set: CocoSet, opts: TrainOptions, cfg: DetectorConfig, 
 
 
 def _training_meta(run: dict[str, Any], step: int, val: dict[str, Any] | None = None) -> dict[str, Any]:
-    return {"step": step, "train": run["train"], "val": run["val"], "options": run["options"],
+    return {"step": step, "train": run["train"], "real": run.get("real"), "val": run["val"], "options": run["options"],
             "init_from": run["init_from"], "val_figures": val}
 
 
