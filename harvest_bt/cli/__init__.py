@@ -22,6 +22,7 @@ from .convert import add_convert_command
 from .detector import add_detector_commands
 from .labels import add_label_commands
 from .policy import add_policy_commands
+from .self_train import add_self_train_command
 
 
 def _library(extra: list[str] | None):
@@ -541,6 +542,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_detector_commands(sub)
     add_label_commands(sub)
     add_convert_command(sub)
+    add_self_train_command(sub)
     return parser
 
 

@@ -41,36 +41,54 @@ def cmd_render_frames(args: argparse.Namespace) -> int:
 def cmd_train_detector(args: argparse.Namespace) -> int:
     from harvest_bt.detection.checkpoints import DetectorCheckpointError
     from harvest_bt.learning.detection.coco import CocoError
-    from harvest_bt.learning.detection.train import TrainOptions, train_detector
+    from harvest_bt.learning.detection.train import train_detector
 
     launched = relaunch_data_parallel(args)  # --gpus N: accelerate launches this command N times
     if launched is not None:
         return launched
     try:
-        defaults = TrainOptions()
-        options = TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=args.lr if args.lr is not None else defaults.lr,
-                               warmup=args.warmup if args.warmup is not None else defaults.warmup,
-                               save_every=args.save_every, eval_every=args.eval_every,
-                               eval_images=args.eval_images if args.eval_images is not None else defaults.eval_images,
-                               seed=args.seed)
+        options = train_options(args)
+        real_split = split_option(args.real_split, "--real-split") if args.real_split else None
+        val_split = split_option(args.val_split, "--val-split") if args.val_split else None
         result = train_detector(args.coco, args.images, args.out, config=_network_config(args), options=options,
                                 val=args.val, val_images=args.val_images, resume=args.resume, init_from=args.init_from,
                                 allow_missing_keypoints=args.allow_missing_keypoints, device=args.device,
-                                amp=args.amp)
+                                amp=args.amp, real=args.real, real_images=args.real_images, real_split=real_split,
+                                val_split=val_split)
     except (CocoError, DetectorCheckpointError, FloatingPointError, ValueError) as err:
         raise UsageError(str(err)) from err
     if os.environ.get("RANK", "0") != "0":  # a data-parallel run's one line comes from its main process
         return 130 if result["interrupted"] else 0
     state = "interrupted at" if result["interrupted"] else "finished at"
     val = result["val"]
-    figures = "" if not val else (f"; validation: mask AP {val['mask_ap']:.3f}, AP50 {val['mask_ap50']:.3f}, "
-                                  f"harvest point {val['hp_error_px_median'] if val['hp_error_px_median'] is not None else float('nan'):.1f} px")
+    figures = ""
+    if val:  # a validation set with box-only labels has no mask AP
+        ap = (f"mask AP {val['mask_ap']:.3f}, AP50 {val['mask_ap50']:.3f}" if val["mask_ap"] is not None
+              else f"box AP50 {val['box_ap50']:.3f}" if val["box_ap50"] is not None else "no AP")
+        figures = (f"; validation: {ap}, harvest point "
+                   f"{val['hp_error_px_median'] if val['hp_error_px_median'] is not None else float('nan'):.1f} px")
     where = result["device"] + ("" if result["amp"] == "off" else ", " + result["amp"]) + (
         f", {result['processes']} processes" if result["processes"] > 1 else "")
     print(f"train-detector on {where} {state} "
           f"step {result['step']}/{result['steps']} ({result['wall_s']:.0f} s){figures}; "
           f"checkpoints in {args.out}/ (best/, model/, state.pt)")
     return 130 if result["interrupted"] else 0
+
+
+def train_options(args: argparse.Namespace):
+    """The :class:`~harvest_bt.learning.detection.train.TrainOptions` the training options name
+    (:func:`add_training_options`), the defaults where they are left out."""
+    from harvest_bt.learning.detection.train import TrainOptions
+
+    defaults = TrainOptions()
+
+    def given(name: str):
+        value = getattr(args, name)
+        return getattr(defaults, name) if value is None else value
+
+    return TrainOptions(steps=args.steps, batch_size=args.batch_size, lr=given("lr"), warmup=given("warmup"),
+                        save_every=args.save_every, eval_every=args.eval_every, eval_images=given("eval_images"),
+                        seed=args.seed, real_ratio=given("real_ratio"), real_scale_jitter=given("real_scale_jitter"))
 
 
 def _network_config(args: argparse.Namespace):
@@ -141,7 +159,7 @@ def cmd_eval_detector(args: argparse.Namespace) -> int:
         model = for_inference(model)  # the network as the driver runs it
         data = _labels(args)
         if args.split:
-            path, name = _split_option(args.split)
+            path, name = split_option(args.split)
             data = select(data, load_split(path), name)
         frame = _input_size(args.frame, "--frame") if args.frame else (config.max_size, config.min_size)
         fit = _fit(args.fit, frame, args.tile_overlap)
@@ -168,20 +186,21 @@ def cmd_eval_detector(args: argparse.Namespace) -> int:
 
 
 def _labels(args: argparse.Namespace):
-    """The labelled frames ``--coco`` names (with ``--images``)."""
-    from harvest_bt.learning.detection.coco import load_coco
+    """The labelled frames ``--coco`` names (with ``--images``), in any format ``convert-labels``
+    reads (COCO and its tools' exports, YOLO, Pascal VOC)."""
+    from harvest_bt.learning.detection.labels import load_labels
 
-    return load_coco(args.coco, args.images, allow_missing_keypoints=True)
+    return load_labels(args.coco, args.images, allow_missing_keypoints=True)
 
 
-def _split_option(text: str) -> tuple[Path, str]:
-    """``--split FILE:NAME``; a UsageError when it is not that form."""
+def split_option(text: str, option: str = "--split") -> tuple[Path, str]:
+    """``OPTION FILE:NAME`` → (file, split name); a UsageError when it is not that form."""
     from harvest_bt.learning.detection.splits import parse_split_option
 
     try:
         return parse_split_option(text)
-    except ValueError as err:
-        raise UsageError(str(err)) from None
+    except ValueError:
+        raise UsageError(f"{option}: expected FILE:NAME (e.g. splits.json:val), got {text!r}") from None
 
 
 def _fit(mode: str, frame: tuple[int, int], overlap: float):
@@ -192,6 +211,30 @@ def _fit(mode: str, frame: tuple[int, int], overlap: float):
         return Fit(mode, frame, overlap)
     except ValueError as err:
         raise UsageError(str(err)) from None
+
+
+def add_training_options(p: argparse.ArgumentParser) -> None:
+    """The options ``train-detector`` and ``self-train`` share: validation, schedule, real-frame mixing."""
+    p.add_argument("--val", metavar="LABELS", help="validation frames (rendered COCO of other canopies, or real labels "
+                                                   "with --val-split); picks best/")
+    p.add_argument("--val-images", help="folder of the validation images (default: the file's folder)")
+    p.add_argument("--val-split", metavar="FILE:NAME", help="only the --val frames of split NAME (e.g. splits.json:val)")
+    p.add_argument("--steps", type=int, default=8000)
+    p.add_argument("--batch-size", type=int, default=4)
+    p.add_argument("--lr", type=float, default=None, help="peak learning rate (default 5e-4)")
+    p.add_argument("--warmup", type=int, default=None, help="steps of linear warm-up to the peak rate (default 300)")
+    p.add_argument("--save-every", type=int, default=200, help="steps between saves")
+    p.add_argument("--eval-every", type=int, default=1000, help="steps between validations")
+    p.add_argument("--eval-images", type=int, default=None,
+                   help="validation frames each validation runs on: the first N of --val (default 100)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--real-ratio", type=float, default=None, metavar="R",
+                   help="share of each batch drawn from the real frames (0 to 1; e.g. 0.25: one frame in four), "
+                        "the rest rendered")
+    p.add_argument("--real-scale-jitter", type=float, default=None, metavar="J",
+                   help="real frames are zoomed by a factor drawn from [1-J, 1+J] after the letterbox (default 0.2; "
+                        "0: none; at most 0.5)")
+    add_device_options(p, training=True)
 
 
 def add_detector_commands(sub) -> None:
@@ -211,8 +254,6 @@ def add_detector_commands(sub) -> None:
     p = sub.add_parser("train-detector", help="train the Mask R-CNN + harvest-point detector on COCO frames")
     p.add_argument("--coco", required=True, help="training COCO file (render-frames, CVAT, Label Studio)")
     p.add_argument("--images", help="folder the file's image names are relative to (default: the file's folder)")
-    p.add_argument("--val", help="validation COCO file (other canopies); picks best/")
-    p.add_argument("--val-images", help="folder of the validation images (default: the file's folder)")
     p.add_argument("--backbone", choices=sorted(BACKBONES), default=None,
                    help="mobilenet_v3_large_fpn (CPU-sized, shipped; the default, or the --init-from checkpoint's), "
                         "resnet18_fpn, resnet50_fpn (the paper's)")
@@ -220,22 +261,19 @@ def add_detector_commands(sub) -> None:
                    help="the resolution the network sees, e.g. 640x480 (default: the --init-from checkpoint's, "
                         "else the backbone's recipe: 320x240 for the CPU-sized ones, 640x480 for resnet50_fpn)")
     p.add_argument("--out", required=True, help="run folder (state.pt, model/, best/, log.jsonl)")
-    p.add_argument("--steps", type=int, default=8000)
-    p.add_argument("--batch-size", type=int, default=4)
-    p.add_argument("--lr", type=float, default=None, help="peak learning rate (default 5e-4)")
-    p.add_argument("--warmup", type=int, default=None, help="steps of linear warm-up to the peak rate (default 300)")
-    p.add_argument("--save-every", type=int, default=200, help="steps between saves")
-    p.add_argument("--eval-every", type=int, default=1000, help="steps between validations")
-    p.add_argument("--eval-images", type=int, default=None,
-                   help="validation frames each validation runs on: the first N of --val (default 100)")
-    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--resume", action="store_true", help="continue the run in --out exactly where it stopped")
     p.add_argument("--init-from", metavar="CKPT",
                    help="start from these weights: shipped:NAME, a detector checkpoint, or a weights file on disk "
                         "(e.g. torchvision's COCO Mask R-CNN .pth); nothing is downloaded")
     p.add_argument("--allow-missing-keypoints", action="store_true",
                    help="keep fruits without a harvest_point keypoint for the mask and box losses only")
-    add_device_options(p, training=True)
+    p.add_argument("--real", metavar="LABELS",
+                   help="labelled real photographs (COCO, YOLO or Pascal VOC; boxes only or masks) to mix into every "
+                        "batch (--real-ratio)")
+    p.add_argument("--real-images", metavar="DIR", help="folder of the --real images (default: the file's folder)")
+    p.add_argument("--real-split", metavar="FILE:NAME",
+                   help="only the --real frames of split NAME in a split file (e.g. splits.json:train)")
+    add_training_options(p)
     add_gpus_option(p)
     p.set_defaults(func=cmd_train_detector)
 
@@ -247,7 +285,8 @@ def add_detector_commands(sub) -> None:
 
     p = sub.add_parser("eval-detector", help="box and mask AP, recall and precision by size, harvest-point error, overlays")
     p.add_argument("checkpoint", help="a detector checkpoint folder, a train-detector run folder or shipped:NAME")
-    p.add_argument("--coco", required=True, help="labelled frames (COCO: masks, or boxes only)")
+    p.add_argument("--coco", required=True, metavar="LABELS",
+                   help="labelled frames: COCO (masks, or boxes only), a YOLO data.yaml or folder, Pascal VOC XML")
     p.add_argument("--images", help="folder of the images (default: the file's folder)")
     p.add_argument("--split", metavar="FILE:NAME", help="only the frames of split NAME in a split file (e.g. val)")
     p.add_argument("--out", required=True, help="folder for detector_eval.json/.md, predictions.json/.png, overlays/")

@@ -130,13 +130,13 @@ def test_outputs_become_detections_in_the_methods_pixel_convention():
     masks[0, 0, 1:4, 1:4] = 0.9
     masks[1, 0, 0, 0] = 0.6  # one pixel: below min_pixels
     out = {"masks": masks, "keypoints": torch.tensor([[[3.5, 2.5, 1.0]], [[1.0, 1.0, 1.0]]]),
-           "scores": torch.tensor([0.8, 0.7])}
+           "scores": torch.tensor([0.8, 0.7]), "boxes": torch.tensor([[1.0, 1.0, 4.0, 4.0], [0.0, 0.0, 1.0, 1.0]])}
     dets = to_detections(out, mask_threshold=0.5, min_pixels=2)
     assert len(dets) == 1
     d = dets[0]
     assert d.mask.dtype == bool and d.mask.shape == (6, 8) and d.mask.sum() == 9
     assert np.allclose(d.u, [3.5 - PIXEL_CENTRE, 2.5 - PIXEL_CENTRE]) and d.confidence == pytest.approx(0.8)
-    assert d.source_id is None
+    assert d.source_id is None and d.box.tolist() == [1.0, 1.0, 4.0, 4.0]  # the box as it came (pixel edges)
 
 
 def test_save_load_and_fp16_copy(tmp_path):

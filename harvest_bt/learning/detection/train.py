@@ -132,7 +132,8 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
                    progress: bool = True, threads: int | None = None,
                    on_step: Callable[[int], None] | None = None, device: str | None = "auto",
                    amp: str | None = None, real: str | Path | None = None, real_images: str | Path | None = None,
-                   real_split: tuple[Path, str] | None = None) -> dict[str, Any]:
+                   real_split: tuple[Path, str] | None = None, val_split: tuple[Path, str] | None = None,
+                   ) -> dict[str, Any]:
     """Train (or continue) a run into ``out_dir``; returns its summary (steps, wall time, the last
     validation figures, whether it was interrupted, the device). ``on_step(step)`` is called after
     each step (a KeyboardInterrupt raised there stops the run as Ctrl-C does). ``device`` and ``amp``
@@ -140,7 +141,8 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
     resume may change them. ``config`` None: the backbone's default recipe, or on a resume the run's own.
     ``real``/``real_images``: labelled real photographs (what :func:`~.labels.load_labels` reads:
     COCO, YOLO, Pascal VOC) and their folder, mixed in at ``options.real_ratio`` (module doc);
-    ``real_split`` (file, split name): only their frames of that split.
+    ``real_split`` (file, split name): only their frames of that split; ``val_split`` likewise for
+    ``val`` (the val parents of a real set, labelled in any format :func:`~.labels.load_labels` reads).
     One-line ValueError/CocoError/DetectorCheckpointError for what cannot start."""
     import torch
 
@@ -154,7 +156,7 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
     out = Path(out_dir)
     opts = options or TrainOptions()
     train_set = load_coco(coco, images, allow_missing_keypoints)
-    val_set = load_coco(val, val_images, allow_missing_keypoints) if val else None
+    val_set = _validation_set(val, val_images, val_split, allow_missing_keypoints)
     if val_set is not None:
         shared = train_set.layout_seeds() & val_set.layout_seeds()
         if shared:
@@ -197,6 +199,21 @@ def train_detector(coco: str | Path, images: str | Path | None, out_dir: str | P
         result = _loop(model, optimizer, order, train_set, frames, val_set, opts, cfg, out, log, step, best,
                        progress and writer, run, on_step, precision, parallel)
     return {**result, "device": describe_device(device), "amp": amp, "processes": processes}
+
+
+def _validation_set(val: str | Path | None, val_images: str | Path | None, val_split: tuple[Path, str] | None,
+                    allow_missing_keypoints: bool) -> CocoSet | None:
+    """The validation frames: rendered COCO, or real labels of one split (``val_split``)."""
+    if val is None:
+        if val_split is not None:
+            raise ValueError("train-detector: --val-split needs --val (the validation frames' labels)")
+        return None
+    if val_split is None:
+        return load_coco(val, val_images, allow_missing_keypoints)
+    data = select(load_labels(val, val_images, allow_missing_keypoints=True), load_split(val_split[0]), val_split[1])
+    if not data.images:
+        raise ValueError(f"train-detector: split {val_split[1]!r} of {val_split[0]} holds no frame of {val}")
+    return data
 
 
 def _real_frames(real: str | Path | None, real_images: str | Path | None, real_split: tuple[Path, str] | None,
