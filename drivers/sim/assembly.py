@@ -57,6 +57,7 @@ from harvest_bt.motion.kinematics import gripper_joints
 from .home import home_q
 from .layout import Layout, leaf_mass
 from .appearance import DEFAULT_SKY, Appearance
+from .dressing import SceneDressing
 from .render import CameraConfig
 
 #: Collision bits.
@@ -110,6 +111,9 @@ class CanopyModel:
         appearance: a randomised look (:class:`~.appearance.Appearance`: light, sky, colours, fruit
             elongation), or None for the default one. Sizes are the layout's: pass the layout of
             :func:`~.appearance.randomised_layout`.
+        dressing: render-frames' render-only dressing (:class:`~.dressing.SceneDressing`: textures,
+            materials, shadows, scenery and hard negatives that collide with nothing), or None. The
+            physics is the same with or without it.
 
     Attributes a caller reads: ``model`` (:class:`mujoco.MjModel`), ``spec``, ``layout``,
     ``camera_config``, ``arm_config``, ``urdf``, ``arm_joint_names``, ``gripper_joint``,
@@ -120,9 +124,11 @@ class CanopyModel:
     """
 
     def __init__(self, layout: Layout, arm_config: ArmConfig | str | Path | None = None, timestep: float = 0.002,
-                 camera: CameraConfig | None = None, appearance: Appearance | None = None) -> None:
+                 camera: CameraConfig | None = None, appearance: Appearance | None = None,
+                 dressing: SceneDressing | None = None) -> None:
         self.layout = layout
         self.appearance = appearance
+        self.dressing = dressing
         self.camera_config = camera if camera is not None else CameraConfig()
         config = arm_config if isinstance(arm_config, ArmConfig) else load_arm_config(arm_config)
         self.arm_config = config
@@ -175,6 +181,8 @@ class CanopyModel:
         self._add_bin(spec)
         self._add_tree(spec)
         self._add_fruits(spec)
+        if self.dressing is not None:
+            self.dressing.apply(spec)   # last: the dressing's body and geoms come after the canopy's
         return spec
 
     def _configure_arm(self, spec: mujoco.MjSpec) -> None:

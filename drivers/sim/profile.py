@@ -8,7 +8,9 @@ n ≥ 1: another layout of the preset's kind, :func:`~.presets.preset_variant`),
 ``type: ground_truth`` with :class:`~.devices.SimGroundTruthDetector` options: :mod:`harvest_bt.drivers.detectors`), ``lost_frame_rate``, ``policy`` (``type: act`` with a ``checkpoint``, or ``type: demonstrator``),
 ``demonstrator`` (:class:`~harvest_bt.drivers.demonstrator.ScriptedDemonstrator` options), ``appearance``
 (a randomised look: ``seed`` and :class:`~.appearance.AppearanceRanges` entries; absent: the default
-look), ``motion``
+look), ``randomisation`` (render-frames' scene randomisation instead of ``appearance``: ``seed`` and
+``ranges``, :class:`~.randomisation.RandomisationRanges` entries; textures, lights, shadows, render-only
+scenery and hard negatives, the physics unchanged), ``motion``
 (:class:`~harvest_bt.motion.executor.CartesianExecutor` options), ``bin_position``. :data:`CONFIG_SPEC`
 holds their types and ranges; the profile is checked against it before anything is built.
 """
@@ -31,6 +33,7 @@ from harvest_bt.interfaces import Drivers, Policy
 from harvest_bt.method.params import EXECUTION
 
 from .appearance import appearance_from_config, randomised_layout
+from .randomisation import scene_from_config
 from .devices import SimArm, SimCamera, SimClock, SimGripper, SimReferee
 from .generator import GENERATOR_PARAMS, generate_layout
 from .home import home_q
@@ -52,6 +55,7 @@ CONFIG_SPEC = Section({
         "dropout": value(float, 0.0, 1.0), "seed": value(int, 0)}),
     "detector": DETECTOR_SPEC,
     "appearance": Section(open=True),        # seed and AppearanceRanges entries, checked by appearance_from_config
+    "randomisation": Section(open=True),     # seed and ranges (RandomisationRanges), checked by scene_from_config
     "lost_frame_rate": value(float, 0.0, 1.0, description="probability that a capture returns no frame"),
     "policy": POLICY_SPEC,
     "demonstrator": DEMONSTRATOR_OPTIONS,
@@ -131,12 +135,17 @@ def build(config: dict[str, Any], seed: int | None = None, *, control_rate: floa
     noise_seed = 0 if seed is None else int(seed)
     camera_config = CameraConfig(**_options(CameraConfig, dict(config.get("camera", {}), seed=noise_seed), "camera"))
     layout = select_layout(config, seed)
-    appearance = effects = None
+    appearance = effects = dressing = None
+    if config.get("appearance") is not None and config.get("randomisation") is not None:
+        raise ValueError("sim profile: give appearance or randomisation, not both")
     if config.get("appearance") is not None:
         appearance, effects = appearance_from_config(config["appearance"], layout, noise_seed)
         layout = randomised_layout(layout, appearance)
+    if config.get("randomisation") is not None:
+        scene = scene_from_config(config["randomisation"], layout, noise_seed)
+        appearance, layout, dressing = scene.appearance, scene.layout, scene.dressing
     world = SimWorld(layout, timestep=float(config.get("timestep", 1.0 / 480.0)),
-                     camera=camera_config, seed=noise_seed, appearance=appearance)
+                     camera=camera_config, seed=noise_seed, appearance=appearance, dressing=dressing)
     arm = SimArm(world, servo_rate=float(config.get("servo_rate", 120.0)))
     gripper = SimGripper(world)
     renderer = SimRenderer(world, camera_config, image_effects=effects)

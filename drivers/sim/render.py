@@ -68,7 +68,9 @@ class RenderOutput:
     ``rgb`` uint8 H×W×3; ``depth`` float32 H×W metres as the sensor gives it (noise, holes, clipping;
     0 = no depth); ``depth_true`` the same without noise or holes (clipped); ``segmentation`` int32
     H×W fruit id per pixel (−1 elsewhere); ``leaf_mask`` bool H×W; ``K`` 3×3; ``T_BC`` 4×4 optical
-    frame pose at capture; ``stamp`` the world's sim time.
+    frame pose at capture; ``stamp`` the world's sim time; ``depth_raw`` float32 H×W the rendered
+    depth before any clipping (the GL far plane where nothing was drawn: the sky), which tells
+    render-frames where the far background is.
     """
 
     rgb: np.ndarray
@@ -79,6 +81,7 @@ class RenderOutput:
     K: np.ndarray
     T_BC: np.ndarray
     stamp: float
+    depth_raw: np.ndarray | None = None
 
     def to_frame(self):
         """As a :class:`harvest_bt.types.RGBDFrame` (rgb, depth, K, stamp, T_BC)."""
@@ -174,17 +177,23 @@ class SimRenderer:
         rgb = r.render().copy()
         if self.image_effects is not None:
             rgb = self.image_effects(rgb)
-        r.enable_depth_rendering()
-        depth_gl = r.render()
-        r.disable_depth_rendering()
-        segmentation, leaf_mask = self._segmentation_pass()
+        shadow = self._mj.mjtRndFlag.mjRND_SHADOW
+        cast = r.scene.flags[shadow]
+        r.scene.flags[shadow] = 0   # depth and segmentation need no shadow map (a render pass less)
+        try:
+            r.enable_depth_rendering()
+            depth_gl = np.asarray(r.render(), dtype=np.float32)
+            r.disable_depth_rendering()
+            segmentation, leaf_mask = self._segmentation_pass()
+        finally:
+            r.scene.flags[shadow] = cast
 
-        depth_true = np.asarray(depth_gl, dtype=np.float32)
-        out_of_range = (depth_true < cfg.near) | (depth_true > cfg.far) | ~np.isfinite(depth_true)
-        depth_true = np.where(out_of_range, np.float32(0.0), depth_true).astype(np.float32)
+        out_of_range = (depth_gl < cfg.near) | (depth_gl > cfg.far) | ~np.isfinite(depth_gl)
+        depth_true = np.where(out_of_range, np.float32(0.0), depth_gl).astype(np.float32)
         depth = self._sensor_depth(depth_true)
         return RenderOutput(rgb=rgb, depth=depth, depth_true=depth_true, segmentation=segmentation,
-                            leaf_mask=leaf_mask, K=cfg.K, T_BC=world.camera_pose(), stamp=world.time)
+                            leaf_mask=leaf_mask, K=cfg.K, T_BC=world.camera_pose(), stamp=world.time,
+                            depth_raw=depth_gl)
 
     def _sensor_depth(self, depth_true: np.ndarray) -> np.ndarray:
         import cv2

@@ -32,6 +32,7 @@ from .assembly import BIN_CENTRE, BIN_INNER_HALF, BIN_RIM, CanopyModel
 from .home import home_q
 from .layout import Layout
 from .appearance import Appearance
+from .dressing import SceneDressing
 from .render import CameraConfig
 
 
@@ -60,7 +61,7 @@ class SimWorld(CanopyModel):
     """The MuJoCo canopy for one layout: step, read and reset it.
 
     Args:
-        layout, arm_config, timestep, camera, appearance: as :class:`~.assembly.CanopyModel`.
+        layout, arm_config, timestep, camera, appearance, dressing: as :class:`~.assembly.CanopyModel`.
         seed: seeds the world's RNG (``self.rng``), for callers that want world-level randomness.
         initial_q: arm configuration at reset (default :func:`~.home.home_q`); the gripper starts open.
         magnet_tau: time constant (s) of the low-pass filter on the weld force before it is compared
@@ -69,8 +70,9 @@ class SimWorld(CanopyModel):
 
     def __init__(self, layout: Layout, arm_config: ArmConfig | str | Path | None = None, timestep: float = 0.002,
                  camera: CameraConfig | None = None, seed: int = 0, initial_q: ArrayLike | None = None,
-                 magnet_tau: float = 0.01, appearance: Appearance | None = None) -> None:
-        super().__init__(layout, arm_config, timestep, camera, appearance)
+                 magnet_tau: float = 0.01, appearance: Appearance | None = None,
+                 dressing: SceneDressing | None = None) -> None:
+        super().__init__(layout, arm_config, timestep, camera, appearance, dressing)
         self.seed = int(seed)
         self.rng = np.random.default_rng(seed)
         self.magnet_tau = float(magnet_tau)

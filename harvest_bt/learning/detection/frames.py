@@ -16,6 +16,17 @@ sim has) and ``frames_per_canopy`` views of it, from where the deployed camera l
   by the scripted demonstrator or by the shipped policy (``--policy``): the views real attempts pass
   through, leaves pushed aside by the hand included.
 
+**Domain randomisation** (on by default, ``randomise=False`` / ``--no-randomise`` for the frames
+as they were before it): the canopies that do not keep the default look get render-frames' scene
+randomisation instead of the sim's own look randomisation (:mod:`harvest_bt.drivers.sim.randomisation`:
+textures and colours of leaves, bark, ground and fruit, sun, shadows, sky, render-only scenery and
+unlabelled hard negatives), and each of their frames the image part (a real background photo from
+``backgrounds`` behind the far background, photometric transforms by albumentations), seeded by
+(seed, frame index); the runs of the tree on such canopies see the fruit through the sim's ground-truth
+detector (the shipped one never saw these looks). Every range is in :class:`~harvest_bt.drivers.sim.randomisation.RandomisationRanges`,
+recorded whole in ``render_config.json`` and the COCO file's ``info.settings``; each image records
+what was drawn for it. Labels are the render's: photometric transforms change pixels only.
+
 Annotations come from the sim's ground truth (:func:`~harvest_bt.drivers.sim.groundtruth.ground_truth`):
 every fruit with at least ``min_pixels`` visible pixels (on the tree, in the hand, in the bin), its visible mask, the annotated
 harvest point and its COCO visibility, and φ (eq. 7). The sensor depth (noise and holes, as the
@@ -25,6 +36,8 @@ The work is resumable: each finished canopy is appended to ``frames.partial.json
 same directory with the same settings skips the canopies there, and the COCO file is assembled
 when the last one is done. Same seed and settings, same dataset; a later call with more
 ``frames`` extends it (canopy i is the same in a dataset of any size), one with fewer cuts it.
+The COCO file's ``info.fruit_size_px`` (and the summary) give the distribution of √(visible mask
+area) in pixels, to compare with real photos' fruit at working distance.
 """
 
 from __future__ import annotations
@@ -34,7 +47,7 @@ import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -42,6 +55,10 @@ from harvest_bt.method.approach import approach_axis, approach_frame, grasp_orie
 from harvest_bt.session import Session
 
 from .coco import DEPTH_SCALE, coco_annotation, write_coco
+from .labels.images import list_images
+
+if TYPE_CHECKING:
+    from harvest_bt.drivers.sim.randomisation import ImageRandomiser, RandomisationRanges
 
 COCO_FILE = "coco.json"
 PARTIAL_FILE = "frames.partial.jsonl"
@@ -84,13 +101,30 @@ class _View:
 
 
 def render_frames(out_dir: str | Path, frames: int, seed: int = 0, options: FrameOptions | None = None,
-                  profile: str = "sim", progress: bool = True, overwrite: bool = False) -> dict[str, Any]:
-    """Render ``frames`` annotated frames into ``out_dir`` (resuming what is there); returns a summary."""
+                  profile: str = "sim", progress: bool = True, overwrite: bool = False, randomise: bool = True,
+                  ranges: RandomisationRanges | None = None, backgrounds: str | Path | None = None) -> dict[str, Any]:
+    """Render ``frames`` annotated frames into ``out_dir`` (resuming what is there); returns a summary.
+
+    ``randomise``: the domain randomisation (module doc) with ``ranges`` (a
+    :class:`~harvest_bt.drivers.sim.randomisation.RandomisationRanges`, default its defaults) and the
+    photos of the ``backgrounds`` folder (searched recursively) behind the far background; off, the
+    frames are those rendered before it existed."""
     opts = options or FrameOptions()
     out = Path(out_dir)
     if frames < 1:
         raise ValueError(f"--frames must be ≥ 1, got {frames}")
-    settings = {"seed": int(seed), "profile": profile, "options": asdict(opts)}
+    settings: dict[str, Any] = {"seed": int(seed), "profile": profile, "options": asdict(opts)}
+    randomiser = None
+    if randomise:
+        from harvest_bt.drivers.sim.randomisation import ImageRandomiser, RandomisationRanges
+
+        ranges = ranges or RandomisationRanges()
+        photos = _background_photos(backgrounds)
+        settings["randomisation"] = {"ranges": ranges.as_dict(), "backgrounds": None if backgrounds is None else {
+            "folder": str(Path(backgrounds).resolve()), "files": [p.relative_to(backgrounds).as_posix() for p in photos]}}
+        randomiser = ImageRandomiser(ranges, photos)
+    elif backgrounds is not None or ranges is not None:
+        raise ValueError("--backgrounds and randomisation ranges need the randomisation (drop --no-randomise)")
     _prepare(out, settings, overwrite)
     done = _read_partial(out)
     n_canopies = math.ceil(frames / opts.frames_per_canopy)
@@ -113,16 +147,44 @@ def render_frames(out_dir: str | Path, frames: int, seed: int = 0, options: Fram
                 plan = _canopy_plan(seed, index, opts)
                 if plan["source"] == "policy" and policy is None:
                     policy = session.make_policy({"type": "act", "checkpoint": opts.policy}, 0)
-                record = _render_canopy(out, session, index, plan, wanted(index), opts, policy)
+                record = _render_canopy(out, session, index, plan, wanted(index), opts, policy, randomiser)
                 log.write(json.dumps(record) + "\n")
                 log.flush()
                 done[index] = record
                 bar.update(len(record["images"]))
     finally:
         bar.close()
-    _assemble(out, done, {**settings, "frames": int(frames)})
+    sizes = fruit_sizes(done)
+    _assemble(out, done, {**settings, "frames": int(frames)}, sizes)
     return {"out": str(out), "frames": sum(len(c["images"]) for c in done.values()), "complete": True,
-            "annotations": sum(len(a) for c in done.values() for a in c["annotations"]), "wall_s": time.perf_counter() - start}
+            "annotations": sum(len(a) for c in done.values() for a in c["annotations"]), "wall_s": time.perf_counter() - start,
+            "fruit_size_px": sizes}
+
+
+def _background_photos(folder: str | Path | None) -> list[Path]:
+    """The photos of a ``--backgrounds`` folder (recursively, in name order); one-line errors."""
+    if folder is None:
+        return []
+    path = Path(folder)
+    if not path.is_dir():
+        raise ValueError(f"--backgrounds {folder}: not a folder")
+    photos = list_images(path)
+    if not photos:
+        raise ValueError(f"--backgrounds {folder}: no images in it")
+    return photos
+
+
+def fruit_sizes(done: dict[int, dict[str, Any]]) -> dict[str, Any]:
+    """The distribution of √(visible mask area) in px over the annotated fruits of ``done`` (the
+    frames' width with it, to compare with real photos): count, mean, percentiles 5, 25, 50, 75, 95."""
+    sizes = np.sqrt([float(ann["area"]) for record in done.values() for anns in record["annotations"] for ann in anns])
+    widths = sorted({int(image["width"]) for record in done.values() for image in record["images"]})
+    out: dict[str, Any] = {"n": int(sizes.size), "image_width": widths}
+    if sizes.size:
+        p5, p25, p50, p75, p95 = np.percentile(sizes, [5, 25, 50, 75, 95])
+        out.update(mean=round(float(sizes.mean()), 1), p5=round(float(p5), 1), p25=round(float(p25), 1),
+                   median=round(float(p50), 1), p75=round(float(p75), 1), p95=round(float(p95), 1))
+    return out
 
 
 def _progress(total: int, initial: int, enabled: bool):
@@ -194,16 +256,26 @@ def _canopy_plan(seed: int, index: int, opts: FrameOptions) -> dict[str, Any]:
 
 
 def _render_canopy(out: Path, session: Session, index: int, plan: dict[str, Any], wanted: int,
-                   opts: FrameOptions, policy) -> dict[str, Any]:
-    """Render one canopy's views, write their files, and return its record for the partial log."""
+                   opts: FrameOptions, policy, randomiser: ImageRandomiser | None = None) -> dict[str, Any]:
+    """Render one canopy's views, write their files, and return its record for the partial log.
+    With ``randomiser`` (an :class:`~harvest_bt.drivers.sim.randomisation.ImageRandomiser`), a canopy
+    drawn to be randomised gets the scene randomisation and its frames the image part."""
     config = {"layout": None, "layout_params": plan["layout_params"], "appearance": plan["appearance"],
               "lost_frame_rate": 0.0}
+    randomised = randomiser is not None and plan["appearance"] is not None
+    if randomised:
+        config["appearance"] = None
+        config["randomisation"] = {"seed": plan["appearance"]["seed"], "ranges": randomiser.ranges.as_dict()}
+        # the run's detector is the sim's ground truth: the shipped one never saw these looks, and a
+        # run in which it sees no fruit makes no attempt, nor the views of one
+        config["detector"] = {"type": "ground_truth"}
     if plan["source"] == "demonstrator":
         config["policy"] = {"type": "demonstrator"}
     canopy_session = session.with_config(config)
     rng = np.random.default_rng(plan["view_seed"])
     with canopy_session.drivers(seed=plan["layout_seed"], policy=policy if plan["source"] == "policy" else None) as drivers:
         world, renderer = drivers.extras["world"], drivers.extras["renderer"]
+        scene_record = world.dressing.record if randomised else None
         views = [_view(world, renderer, "home", opts)]
         if plan["source"] == "approach":
             views += _approach_views(world, renderer, drivers.motion.kinematics, wanted - 1, rng, opts)
@@ -212,8 +284,14 @@ def _render_canopy(out: Path, session: Session, index: int, plan: dict[str, Any]
     images, annotations = [], []
     for j, view in enumerate(views[:wanted]):
         name = f"c{index:05d}_{j:02d}"
-        _write_view(out, name, view)
         rendered = view.render
+        rgb, drawn = rendered.rgb, None
+        if randomised:
+            from harvest_bt.drivers.sim.randomisation import frame_seed
+
+            rgb, image_record = randomiser(rendered.rgb, rendered.depth_raw, frame_seed(plan["layout_seed"], j))
+            drawn = {"scene": scene_record, "image": image_record}
+        _write_view(out, name, rgb, rendered.depth)
         K, T_BC = rendered.K, rendered.T_BC
         images.append({"file_name": f"images/{name}.png", "width": int(rendered.rgb.shape[1]),
                        "height": int(rendered.rgb.shape[0]), "depth_file": f"depth/{name}.png",
@@ -221,6 +299,8 @@ def _render_canopy(out: Path, session: Session, index: int, plan: dict[str, Any]
                        "intrinsics": {"fx": float(K[0, 0]), "fy": float(K[1, 1]), "cx": float(K[0, 2]), "cy": float(K[1, 2])},
                        "camera_pose": np.round(T_BC, 6).tolist(), "layout_seed": plan["layout_seed"],
                        "canopy": index, "source": view.source, "look": "default" if plan["appearance"] is None else "randomised"})
+        if drawn is not None:
+            images[-1]["randomisation"] = drawn
         anns = []
         for truth in view.truths:
             anns.append(_annotation(truth, rendered))
@@ -309,18 +389,17 @@ def _episode_views(session: Session, drivers, world, renderer, n: int, rng: np.r
     return [candidates[int(rng.integers(int(a), max(int(a) + 1, int(b))))] for a, b in zip(edges[:-1], edges[1:])]
 
 
-def _write_view(out: Path, name: str, view: _View) -> None:
+def _write_view(out: Path, name: str, rgb: np.ndarray, depth: np.ndarray) -> None:
     import cv2
 
-    rendered = view.render
-    if not cv2.imwrite(str(out / "images" / f"{name}.png"), np.ascontiguousarray(rendered.rgb[..., ::-1])):
+    if not cv2.imwrite(str(out / "images" / f"{name}.png"), np.ascontiguousarray(rgb[..., ::-1])):
         raise OSError(f"could not write {out / 'images' / name}.png")
-    depth_mm = np.clip(np.round(rendered.depth / DEPTH_SCALE), 0, 65535).astype(np.uint16)
+    depth_mm = np.clip(np.round(depth / DEPTH_SCALE), 0, 65535).astype(np.uint16)
     if not cv2.imwrite(str(out / "depth" / f"{name}.png"), depth_mm):
         raise OSError(f"could not write {out / 'depth' / name}.png")
 
 
-def _assemble(out: Path, done: dict[int, dict[str, Any]], settings: dict[str, Any]) -> None:
+def _assemble(out: Path, done: dict[int, dict[str, Any]], settings: dict[str, Any], sizes: dict[str, Any]) -> None:
     """Number the images and annotations in canopy order, write the COCO file, drop the partial log."""
     images, annotations = [], []
     for index in sorted(done):
@@ -332,6 +411,6 @@ def _assemble(out: Path, done: dict[int, dict[str, Any]], settings: dict[str, An
                 annotations.append({**ann, "id": len(annotations) + 1, "image_id": image_id})
     seeds = sorted({im["layout_seed"] for im in images})
     info = {"description": "harvest-bt render-frames: simulated canopy, wrist camera", "version": "1",
-            "settings": settings, "layout_seeds": seeds}
+            "settings": settings, "layout_seeds": seeds, "fruit_size_px": sizes}
     write_coco(out / COCO_FILE, images, annotations, info)
     (out / PARTIAL_FILE).unlink(missing_ok=True)

@@ -1,5 +1,8 @@
 """render-frames on the sim: the COCO file, its images, depth and poses agree with the sim's ground
-truth; a dataset is extended, cut and resumed to the same result as a fresh one."""
+truth; a dataset is extended, cut and resumed to the same result as a fresh one (randomised frames
+included: the randomisation is a function of (seed, frame index)); the randomisation is recorded,
+changes no label with its photometric part or its background photos, and is switched off to the
+frames rendered before it."""
 
 from __future__ import annotations
 
@@ -10,8 +13,10 @@ import cv2
 import numpy as np
 import pytest
 
+from harvest_bt.drivers.sim.randomisation import RandomisationRanges
 from harvest_bt.learning.detection.coco import load_coco
-from harvest_bt.learning.detection.frames import FrameOptions, canopy_seed, render_frames
+from harvest_bt.learning.detection.frames import FrameOptions, _canopy_plan, canopy_seed, render_frames
+from harvest_bt.session import Session
 
 VIEWS = FrameOptions(frames_per_canopy=2, episode_share=0.0, default_look_share=0.5)
 
@@ -95,3 +100,77 @@ def test_views_from_a_run_of_the_tree(tmp_path):
     assert [im.extra["source"] for im in data.images] == ["home", "demonstrator", "demonstrator"]
     poses = [np.array(im.extra["camera_pose"]) for im in data.images]
     assert not np.allclose(poses[1], poses[0], atol=1e-3)   # the hand moved
+
+
+RANDOMISED = replace(VIEWS, default_look_share=0.0)
+NO_PHOTOMETRIC = {name: 0.0 for name in RandomisationRanges().as_dict() if name.startswith("p_")}
+
+
+def _rgb(folder, image) -> np.ndarray:
+    return cv2.imread(str(folder / image["file_name"]))[..., ::-1]
+
+
+def test_off_switch_gives_the_old_frames(tmp_path):
+    """--no-randomise: the settings of a dataset rendered before the randomisation (so such a dataset
+    resumes), no randomisation records, and the home view exactly as the sim renders that canopy."""
+    render_frames(tmp_path / "off", 1, seed=5, options=RANDOMISED, progress=False, randomise=False)
+    render_frames(tmp_path / "on", 1, seed=5, options=RANDOMISED, progress=False)
+    config = json.loads((tmp_path / "off" / "render_config.json").read_text())
+    assert set(config) == {"seed", "profile", "options"}
+    off, on = (json.loads((tmp_path / d / "coco.json").read_text()) for d in ("off", "on"))
+    assert "randomisation" not in off["images"][0] and "randomisation" in on["images"][0]
+    plan = _canopy_plan(5, 0, RANDOMISED)
+    session = Session.create("harvest", "sim", params={"max_attempts": RANDOMISED.episode_attempts}).with_config(
+        {"layout": None, "layout_params": plan["layout_params"], "appearance": plan["appearance"], "lost_frame_rate": 0.0})
+    with session.drivers(seed=plan["layout_seed"]) as drivers:
+        rgb = drivers.extras["renderer"].render().rgb
+    assert np.array_equal(_rgb(tmp_path / "off", off["images"][0]), rgb)
+    assert not np.array_equal(_rgb(tmp_path / "on", on["images"][0]), rgb)
+    with pytest.raises(ValueError, match="need the randomisation"):
+        render_frames(tmp_path / "x", 1, options=VIEWS, progress=False, randomise=False, backgrounds=tmp_path)
+
+
+def test_the_randomisation_is_recorded_with_every_range(tmp_path):
+    summary = render_frames(tmp_path / "set", 4, seed=3, options=VIEWS, progress=False)
+    config = json.loads((tmp_path / "set" / "render_config.json").read_text())
+    data = json.loads((tmp_path / "set" / "coco.json").read_text())
+    assert config["randomisation"] == {"ranges": RandomisationRanges().as_dict(), "backgrounds": None}
+    assert data["info"]["settings"]["randomisation"] == config["randomisation"]
+    for image in data["images"]:   # the canopies that keep the default look are not randomised
+        assert ("randomisation" in image) == (image["look"] == "randomised")
+        if "randomisation" in image:
+            assert {"fruit_colour", "sunny", "negatives"} <= set(image["randomisation"]["scene"])
+            assert "photometric" in image["randomisation"]["image"]
+    assert any(image["look"] == "randomised" for image in data["images"])
+    sizes = data["info"]["fruit_size_px"]
+    roots = np.sqrt([a["area"] for a in data["annotations"]])
+    assert sizes == summary["fruit_size_px"] and sizes["n"] == len(roots) and sizes["image_width"] == [640]
+    assert sizes["median"] == pytest.approx(np.median(roots), abs=0.05)
+
+
+def test_photometric_transforms_and_backgrounds_leave_the_labels(tmp_path):
+    """The same canopies with no photometric transform and no photo, and with every transform and a
+    photo behind every frame: the same annotations, other pixels; the photos are recorded."""
+    photos = tmp_path / "photos"
+    (photos / "sub").mkdir(parents=True)
+    for name, colour in (("a.jpg", (200, 60, 30)), ("sub/b.png", (30, 90, 200))):
+        cv2.imwrite(str(photos / name), np.full((200, 300, 3), colour, np.uint8))
+    plain = RandomisationRanges.from_dict(NO_PHOTOMETRIC)
+    everything = RandomisationRanges.from_dict({**{k: 1.0 for k in NO_PHOTOMETRIC}, "background_share": 1.0})
+    render_frames(tmp_path / "plain", 2, seed=2, options=RANDOMISED, progress=False, ranges=plain)
+    render_frames(tmp_path / "photo", 2, seed=2, options=RANDOMISED, progress=False, ranges=everything,
+                  backgrounds=photos)
+    a, b = (json.loads((tmp_path / d / "coco.json").read_text()) for d in ("plain", "photo"))
+    assert a["annotations"] == b["annotations"] and len(a["annotations"]) > 0
+    assert b["info"]["settings"]["randomisation"]["backgrounds"]["files"] == ["a.jpg", "sub/b.png"]
+    for image_a, image_b in zip(a["images"], b["images"]):
+        assert image_a["randomisation"]["image"] == {"photometric": {}}
+        assert image_b["randomisation"]["image"]["background"]["file"] in {"a.jpg", "b.png"}
+        assert len(image_b["randomisation"]["image"]["photometric"]) >= 9
+        assert image_a["randomisation"]["scene"] == image_b["randomisation"]["scene"]
+        assert not np.array_equal(_rgb(tmp_path / "plain", image_a), _rgb(tmp_path / "photo", image_b))
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ValueError, match="no images"):
+        render_frames(tmp_path / "e", 1, options=VIEWS, progress=False, backgrounds=tmp_path / "empty")
+    with pytest.raises(ValueError, match="not a folder"):
+        render_frames(tmp_path / "e", 1, options=VIEWS, progress=False, backgrounds=tmp_path / "none")
