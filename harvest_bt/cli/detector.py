@@ -24,7 +24,7 @@ def cmd_render_frames(args: argparse.Namespace) -> int:
         raise UsageError(f"--seed must be ≥ 0, got {args.seed}")
     try:
         summary = render_frames(Path(args.out), args.frames, seed=args.seed, options=options, profile=args.profile,
-                                overwrite=args.overwrite)
+                                overwrite=args.overwrite, randomise=not args.no_randomise, backgrounds=args.backgrounds)
     except KeyboardInterrupt:
         print(f"interrupted: the finished canopies are kept in {args.out}; run the same command to go on")
         return 130
@@ -33,8 +33,10 @@ def cmd_render_frames(args: argparse.Namespace) -> int:
     if summary.get("resumed") and "annotations" not in summary:
         print(f"{args.out} is complete already ({args.frames} frames)")
     else:
+        size = summary["fruit_size_px"]
         print(f"wrote {summary['frames']} frames, {summary['annotations']} fruits, to {args.out}/coco.json "
-              f"({summary['wall_s']:.0f} s)")
+              f"({summary['wall_s']:.0f} s); fruit √area median {size.get('median', 0)} px "
+              f"(5–95 %: {size.get('p5', 0)}–{size.get('p95', 0)})")
     return 0
 
 
@@ -249,6 +251,10 @@ def add_detector_commands(sub) -> None:
     p.add_argument("--frames-per-canopy", type=int, default=None, help="views per canopy (default 6)")
     p.add_argument("--profile", default="sim", help="the sim driver profile the canopies are built with")
     p.add_argument("--overwrite", action="store_true", help="start --out again when it holds other settings")
+    p.add_argument("--no-randomise", action="store_true",
+                   help="no domain randomisation (textures, light, scenery, hard negatives, photometric): the sim's looks")
+    p.add_argument("--backgrounds", metavar="DIR",
+                   help="photos (without fruit: they are not labelled) pasted behind the canopy's far background")
     p.set_defaults(func=cmd_render_frames)
 
     p = sub.add_parser("train-detector", help="train the Mask R-CNN + harvest-point detector on COCO frames")
