@@ -1,7 +1,7 @@
 """Render-only dressing of the simulated canopy: procedural textures, materials, light settings and
 extra geoms that make a frame look like an orchard photo (docs/design.md §12, render-frames).
 
-A :class:`SceneDressing` is plain data drawn by :func:`~.randomisation.draw_scene`; :meth:`SceneDressing.apply`
+A :class:`SceneDressing` is plain data drawn by :func:`~.scene_draw.draw_scene`; :meth:`SceneDressing.apply`
 writes it into the :class:`mujoco.MjSpec` of a :class:`~.assembly.CanopyModel` before it is compiled.
 It never changes the physics: the extra geoms hang on one static body added after every other body
 (so no body, joint or geom of the canopy changes its id), collide with nothing (contype and
@@ -90,7 +90,7 @@ def _to_uint8(rgb: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class FruitLook:
-    """One fruit's peel, drawn by :func:`~.randomisation.draw_scene`: HSV colours, the blush (None for
+    """One fruit's peel, drawn by :func:`~.scene_draw.draw_scene`: HSV colours, the blush (None for
     none: its colour, the fraction of the surface it covers, the direction of its centre and the
     strength of its stripes), lenticels (density 0–1), dirt (fraction of the surface) and the
     material's specular and shininess."""

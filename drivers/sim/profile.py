@@ -33,12 +33,12 @@ from harvest_bt.interfaces import Drivers, Policy
 from harvest_bt.method.params import EXECUTION
 
 from .appearance import appearance_from_config, randomised_layout
-from .randomisation import scene_from_config
 from .devices import SimArm, SimCamera, SimClock, SimGripper, SimReferee
 from .generator import GENERATOR_PARAMS, generate_layout
 from .home import home_q
 from .presets import list_layouts, preset_variant
 from .render import CameraConfig, SimRenderer
+from .scene_draw import scene_from_config
 from .world import SimWorld
 
 #: the sim profile's config (harvest_bt.config_schema): checked before any driver is built

@@ -1,6 +1,6 @@
-"""render-frames' domain randomisation (drivers/sim/randomisation.py, dressing.py): seeded, within its
-ranges, the physics untouched, hard negatives and scenery never labelled, photometric transforms and
-background photos changing pixels only."""
+"""render-frames' domain randomisation (drivers/sim/randomisation.py, scene_draw.py, image_randomiser.py,
+dressing.py): seeded, within its ranges, the physics untouched, hard negatives and scenery never
+labelled, photometric transforms and background photos changing pixels only."""
 
 from __future__ import annotations
 
@@ -16,10 +16,11 @@ from harvest_bt.drivers.sim.dressing import PREFIX, SCENERY_BODY, cube_direction
 from harvest_bt.drivers.sim.generator import generate_layout
 from harvest_bt.drivers.sim.groundtruth import ground_truth
 from harvest_bt.drivers.sim.home import home_q
+from harvest_bt.drivers.sim.image_randomiser import ImageRandomiser, frame_seed
 from harvest_bt.drivers.sim.profile import WORKSPACE
-from harvest_bt.drivers.sim.randomisation import (ImageRandomiser, RandomisationRanges, draw_scene, frame_seed,
-                                                  scene_from_config)
+from harvest_bt.drivers.sim.randomisation import RandomisationRanges
 from harvest_bt.drivers.sim.render import SimRenderer
+from harvest_bt.drivers.sim.scene_draw import draw_scene, scene_from_config
 from harvest_bt.drivers.sim.world import SimWorld
 
 #: no photometric transform applies

@@ -58,7 +58,8 @@ from .coco import DEPTH_SCALE, coco_annotation, write_coco
 from .labels.images import list_images
 
 if TYPE_CHECKING:
-    from harvest_bt.drivers.sim.randomisation import ImageRandomiser, RandomisationRanges
+    from harvest_bt.drivers.sim.image_randomiser import ImageRandomiser
+    from harvest_bt.drivers.sim.randomisation import RandomisationRanges
 
 COCO_FILE = "coco.json"
 PARTIAL_FILE = "frames.partial.jsonl"
@@ -116,7 +117,8 @@ def render_frames(out_dir: str | Path, frames: int, seed: int = 0, options: Fram
     settings: dict[str, Any] = {"seed": int(seed), "profile": profile, "options": asdict(opts)}
     randomiser = None
     if randomise:
-        from harvest_bt.drivers.sim.randomisation import ImageRandomiser, RandomisationRanges
+        from harvest_bt.drivers.sim.image_randomiser import ImageRandomiser
+        from harvest_bt.drivers.sim.randomisation import RandomisationRanges
 
         ranges = ranges or RandomisationRanges()
         photos = _background_photos(backgrounds)
@@ -258,7 +260,7 @@ def _canopy_plan(seed: int, index: int, opts: FrameOptions) -> dict[str, Any]:
 def _render_canopy(out: Path, session: Session, index: int, plan: dict[str, Any], wanted: int,
                    opts: FrameOptions, policy, randomiser: ImageRandomiser | None = None) -> dict[str, Any]:
     """Render one canopy's views, write their files, and return its record for the partial log.
-    With ``randomiser`` (an :class:`~harvest_bt.drivers.sim.randomisation.ImageRandomiser`), a canopy
+    With ``randomiser`` (an :class:`~harvest_bt.drivers.sim.image_randomiser.ImageRandomiser`), a canopy
     drawn to be randomised gets the scene randomisation and its frames the image part."""
     config = {"layout": None, "layout_params": plan["layout_params"], "appearance": plan["appearance"],
               "lost_frame_rate": 0.0}
@@ -287,7 +289,7 @@ def _render_canopy(out: Path, session: Session, index: int, plan: dict[str, Any]
         rendered = view.render
         rgb, drawn = rendered.rgb, None
         if randomised:
-            from harvest_bt.drivers.sim.randomisation import frame_seed
+            from harvest_bt.drivers.sim.image_randomiser import frame_seed
 
             rgb, image_record = randomiser(rendered.rgb, rendered.depth_raw, frame_seed(plan["layout_seed"], j))
             drawn = {"scene": scene_record, "image": image_record}
